@@ -1,0 +1,43 @@
+"""Shared fixtures: where the datasets are, and how their absence is handled.
+
+On a user's machine without the data, data tests skip with a reason that says how to get it;
+with ``SPCOA_REQUIRE_DATA=1`` (set by ``.ci/run``) the same absence is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from spcoa_jax.data import HOW_TO_GET, REQUIRE_ENV, data_root
+
+
+def _need(path):
+    if path.exists():
+        return path
+    message = f"dataset missing: {path} ({HOW_TO_GET})"
+    if os.environ.get(REQUIRE_ENV) == "1":
+        pytest.fail(message)
+    pytest.skip(message)
+
+
+@pytest.fixture(scope="session")
+def datasets():
+    """The datasets folder (``SPCOA_DATA``, default ``../shared/datasets``)."""
+    return _need(data_root())
+
+
+@pytest.fixture(scope="session")
+def sigverse_path(datasets):
+    return _need(datasets / "SpCoDataset" / "SIGVerseV2")
+
+
+@pytest.fixture(scope="session")
+def julius_path(datasets):
+    return _need(datasets / "julius")
+
+
+@pytest.fixture(scope="session")
+def willow_yaml(datasets):
+    return _need(datasets / "maps" / "willow" / "willow-2010-02-18-0.10.yaml")
