@@ -1,0 +1,121 @@
+"""Ray casting, the likelihood-field model and the beam model against exact answers."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import integrate, ndimage, stats
+
+from spcoa_jax.localize.sensor import (
+    BeamModel, beam_log_density, beam_params, likelihood_field, likelihood_field_params,
+    make_sensor, ray_caster, sample_beam_model)
+from spcoa_jax.world.grid import distance_field, make_grid
+
+RES = 0.05
+
+
+@pytest.fixture(scope="module")
+def box():
+    """A 4 m × 3 m room with 1-cell walls, origin at (-1, -0.5)."""
+    occ = np.zeros((60, 80), np.float32)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = 1.0
+    return make_grid(occ, RES, origin=(-1.0, -0.5, 0.0))
+
+
+def test_distance_field_matches_scipy(box):
+    expected = ndimage.distance_transform_edt(np.asarray(box.occupancy) < 0.5) * RES
+    np.testing.assert_allclose(np.asarray(distance_field(box)), np.minimum(expected, np.asarray(distance_field(box)).max()), atol=1e-5)
+
+
+def test_ray_cast_hits_walls_at_known_distances(box):
+    caster = ray_caster(box)
+    sensor = make_sensor(beams=4, fov=1.5 * np.pi, max_range=10.0)  # -135°, -45°, 45°, 135°
+    sensor = sensor._replace(angles=jnp.array([0.0, np.pi / 2, np.pi, -np.pi / 2]))
+    pose = jnp.array([0.0, 0.0, 0.0])
+    # Walls' inner faces: x = -1+RES and 3-RES, y = -0.5+RES and 2.5-RES.
+    expected = np.array([3 - RES, 2.5 - RES, 1 - RES, 0.5 - RES])
+    got = np.asarray(caster.expected_ranges(sensor, pose))
+    np.testing.assert_allclose(got, expected, atol=RES)
+
+
+def test_ray_cast_caps_at_max_range_and_rotates_with_heading(box):
+    caster = ray_caster(box)
+    sensor = make_sensor(beams=1, fov=0.0, max_range=1.0)
+    poses = jnp.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2]])
+    got = np.asarray(caster.expected_ranges(sensor, poses))[:, 0]
+    np.testing.assert_allclose(got, [1.0, 1.0])
+    sensor = make_sensor(beams=1, fov=0.0, max_range=5.0)
+    got = np.asarray(caster.expected_ranges(sensor, poses))[:, 0]
+    np.testing.assert_allclose(got, [3 - RES, 2.5 - RES], atol=RES)
+
+
+def test_likelihood_field_matches_direct_formula(box):
+    sensor = make_sensor(beams=8, fov=np.pi, max_range=4.0)
+    params = likelihood_field_params(z_hit=0.8, z_rand=0.15, z_max=0.05, sigma_hit=0.2)
+    model = likelihood_field(box, sensor, params)
+    dist = np.asarray(distance_field(box))
+    rng = np.random.default_rng(0)
+    x = np.column_stack([rng.uniform(-0.5, 2.5, 16), rng.uniform(0, 2, 16), rng.uniform(-3, 3, 16)])
+    z = rng.uniform(0.1, 4.0, 8)
+    z[3] = 4.0  # a max-range reading
+    got = np.asarray(model.log_likelihood(jnp.asarray(z, jnp.float32), jnp.asarray(x, jnp.float32)))
+    want = np.zeros(16)
+    for m in range(16):
+        for b in range(8):
+            if z[b] >= 4.0:
+                want[m] += np.log(0.05)
+                continue
+            a = x[m, 2] + float(sensor.angles[b])
+            ex, ey = x[m, 0] + z[b] * np.cos(a), x[m, 1] + z[b] * np.sin(a)
+            c, r = int(np.floor((ex + 1.0) / RES)), int(np.floor((ey + 0.5) / RES))
+            d = dist[r, c] if (0 <= r < 60 and 0 <= c < 80) else dist.max()
+            want[m] += np.log(0.8 * stats.norm.pdf(d, 0, 0.2) + 0.15 / 4.0)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-3)
+
+
+def _beam_mass(params, expected, max_range, edges):
+    """Probability of each bin [edges[j], edges[j+1]) of the continuous part, by Simpson's rule
+    on a fine grid (the density jumps at z*, so no bin straddles it unsplit)."""
+    cuts = np.unique(np.concatenate([edges, [expected]]))
+    grid = np.concatenate([np.linspace(a, b, 401)[None] for a, b in zip(cuts[:-1], cuts[1:])])
+    pieces = grid.copy()
+    pieces[:, -1] = np.minimum(pieces[:, -1], np.nextafter(np.float32(max_range), 0))
+    dens = np.exp(np.asarray(beam_log_density(jnp.asarray(pieces, jnp.float32), jnp.float32(expected),
+                                              params, max_range), np.float64))
+    piece_mass = integrate.simpson(dens, x=grid, axis=1)
+    owner = np.searchsorted(edges, cuts[:-1], side="right") - 1
+    return np.bincount(owner, piece_mass, minlength=len(edges) - 1)
+
+
+def test_beam_density_integrates_to_one():
+    params = beam_params()
+    for expected in (0.3, 2.0, 4.9):
+        continuous = _beam_mass(params, expected, 5.0, np.array([0.0, 5.0])).sum()
+        point_mass = float(np.exp(beam_log_density(jnp.float32(5.0), jnp.float32(expected), params, 5.0)))
+        assert continuous + point_mass == pytest.approx(1.0, abs=1e-3)
+
+
+def test_beam_samples_follow_beam_density():
+    params = beam_params(z_hit=0.7, z_short=0.15, z_max=0.05, z_rand=0.1, sigma_hit=0.1, lambda_short=1.0)
+    n, expected, max_range = 40_000, 2.0, 5.0
+    z = np.asarray(sample_beam_model(jax.random.key(3), jnp.full(n, expected), params, max_range))
+    at_max = z >= max_range
+    assert abs(at_max.mean() - 0.05) < 4 * np.sqrt(0.05 * 0.95 / n)
+    # Chi-square over bins of the continuous part against the density integrated per bin.
+    edges = np.linspace(0, max_range, 26)
+    probs = _beam_mass(params, expected, max_range, edges)
+    counts, _ = np.histogram(z[~at_max], edges)
+    probs = probs / probs.sum() * counts.sum()
+    chi2 = ((counts - probs) ** 2 / probs).sum()
+    assert chi2 < stats.chi2.ppf(0.999, len(counts) - 1)
+
+
+def test_beam_model_prefers_true_pose(box):
+    sensor = make_sensor(beams=16, fov=2 * np.pi * 15 / 16, max_range=6.0)
+    caster = ray_caster(box)
+    truth = jnp.array([0.7, 1.1, 0.4])
+    z = sample_beam_model(jax.random.key(0), caster.expected_ranges(sensor, truth), beam_params(), 6.0)
+    model = BeamModel(caster, sensor, beam_params())
+    poses = jnp.stack([truth, truth + jnp.array([0.3, 0.0, 0.0]), truth + jnp.array([0.0, 0.0, 0.3])])
+    ll = np.asarray(model.log_likelihood(z, poses))
+    assert ll[0] > ll[1] and ll[0] > ll[2]
