@@ -49,10 +49,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 def _is_missing_part(err: ModuleNotFoundError, module_name: str) -> bool:
     """True when the command's own module (or its package) is absent, not one of its imports."""
     return module_name == err.name or module_name.startswith(f"{err.name}.")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -96,7 +96,7 @@ def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model,
 @partial(jax.jit, static_argnums=(7, 8))
 def _mcl(key, particles, u, z, sensor_model, noise, extra_data, config, extra):
     steps, num = u.shape[0], particles.x.shape[0]
-    lag = max(config.lag, 1)
+    smoothing = config.lag > 0
     keys = jax.random.split(key, steps)
 
     def step(carry, inputs):
@@ -109,15 +109,18 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_data, config, extra):
         # A step where every particle is impossible keeps the old weights instead of NaN.
         log_w = jnp.where(jnp.isfinite(log_evidence), log_w - log_evidence, parts.log_w)
         mean = weighted_pose_mean(x, log_w)
-        delayed, buffer = smoother.push(buffer, x, log_w)
+        delayed = mean
+        if smoothing:
+            delayed, buffer = smoother.push(buffer, x, log_w)
         n_eff = ess(log_w)
         idx, log_w = resample_if_needed(k_resample, log_w, config.ess_threshold, config.resampler)
-        buffer = smoother.reindex(buffer, idx)
+        if smoothing:
+            buffer = smoother.reindex(buffer, idx)
         out = (mean, delayed, n_eff, n_eff < config.ess_threshold * num, log_evidence)
         return (Particles(x[idx], log_w), buffer), out
 
-    carry0 = (particles, smoother.init(lag, particles.x))
+    buffer0 = smoother.init(config.lag, particles.x) if smoothing else None
     (final, buffer), (mean, delayed, n_eff, resampled, log_ev) = jax.lax.scan(
-        step, carry0, (keys, u, z, extra_data))
-    smoothed = smoother.assemble(delayed, smoother.flush(buffer, final.log_w)) if config.lag else mean
+        step, (particles, buffer0), (keys, u, z, extra_data))
+    smoothed = smoother.assemble(delayed, smoother.flush(buffer, final.log_w)) if smoothing else mean
     return final, MCLTrace(mean, smoothed, n_eff, resampled, log_ev)

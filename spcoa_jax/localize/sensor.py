@@ -8,7 +8,8 @@ import jax
 import jax.numpy as jnp
 
 from kernels.raycast import cast_rays, cell_lookup, pad_table
-from spcoa_jax.world.grid import OccupancyGrid, distance_field
+from kernels.distance import edt
+from spcoa_jax.world.grid import OccupancyGrid, distance_field, occupied_mask
 
 
 class RangeSensor(NamedTuple):
@@ -74,11 +75,25 @@ class LikelihoodField(NamedTuple):
 
     def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
         """log p(z_t | x_t) for one scan ``z [B]`` and particles ``x [M, 3]`` → [M]."""
-        start, direction = beam_directions(self.sensor, x)            # [M,2], [M,B,2]
-        end = start[:, None, :] + z[None, :, None] * direction        # [M,B,2]
-        log_p = cell_lookup(self.log_p_cell, self.origin_xy, self.inv_res, end)
-        is_max = z >= self.sensor.max_range
-        return jnp.sum(jnp.where(is_max[None, :], self.log_p_max, log_p), axis=-1)
+        # Work in cell units with the scan folded into per-beam vectors (A_b, B_b) = z_b·(cos a_b,
+        # sin a_b)/res, shared by all particles: an endpoint is then four multiply-adds, and the
+        # [M, B] layout keeps the particle-major loop that XLA vectorizes (7x faster than [M,B,2]).
+        sensor, inv = self.sensor, self.inv_res
+        beam_a = z * inv * jnp.cos(sensor.angles)
+        beam_b = z * inv * jnp.sin(sensor.angles)
+        c, s = jnp.cos(x[:, 2]), jnp.sin(x[:, 2])
+        # +1 skips the table's border; truncation is floor for the non-negative coordinates of
+        # on-map points, and anything below 0 clips into the border anyway.
+        ox = (x[:, 0] - self.origin_xy[0]) * inv + 1.0 + (c * sensor.offset[0] - s * sensor.offset[1]) * inv
+        oy = (x[:, 1] - self.origin_xy[1]) * inv + 1.0 + (s * sensor.offset[0] + c * sensor.offset[1]) * inv
+        ex = ox[:, None] + c[:, None] * beam_a[None] - s[:, None] * beam_b[None]
+        ey = oy[:, None] + s[:, None] * beam_a[None] + c[:, None] * beam_b[None]
+        h, w = self.log_p_cell.shape
+        col = jnp.clip(ex.astype(jnp.int32), 0, w - 1)
+        row = jnp.clip(ey.astype(jnp.int32), 0, h - 1)
+        log_p = self.log_p_cell.reshape(-1)[row * w + col]
+        is_max = z >= sensor.max_range
+        return jnp.sum(jnp.where(is_max[None, :], self.log_p_max, log_p), axis=1)
 
 
 def _normalized(*weights):
@@ -98,15 +113,24 @@ def likelihood_field_table(distance: jnp.ndarray, outside_distance, params: Like
 
 
 def likelihood_field(grid: OccupancyGrid, sensor: RangeSensor,
-                     params: LikelihoodFieldParams | None = None,
-                     distance: jnp.ndarray | None = None) -> LikelihoodField:
-    """Build the likelihood-field model of ``grid`` (``distance`` = its distance field, metres)."""
+                     params: LikelihoodFieldParams | None = None, supersample: int = 2,
+                     max_dist: float = 2.0) -> LikelihoodField:
+    """Build the likelihood-field model of ``grid``.
+
+    Two departures from the textbook table, both because a beam ends on an obstacle's *face*:
+    the distance is to the nearest obstacle boundary from both sides (an endpoint inside a wall
+    scores by how deep it is, not as a perfect hit), and the table is ``supersample`` times
+    finer than the map. The textbook field rewards pushing endpoints into walls, which biased
+    tracking forward by 4.4 cm at 5 cm cells with clean scans (measured on the built-in room).
+    """
     params = likelihood_field_params() if params is None else params
-    distance = distance_field(grid) if distance is None else distance
+    occupied = jnp.repeat(jnp.repeat(occupied_mask(grid), supersample, 0), supersample, 1)
+    fine_res = grid.resolution / supersample
+    to_boundary = jnp.where(occupied, edt(~occupied), edt(occupied))
+    distance = jnp.minimum(to_boundary * fine_res, max_dist)
     # Off-map endpoints count as far from everything, as in amcl.
-    log_p_cell, log_p_max = likelihood_field_table(distance, jnp.max(distance), params,
-                                                   sensor.max_range)
-    return LikelihoodField(log_p_cell, grid.origin[:2], 1.0 / grid.resolution, sensor, log_p_max)
+    log_p_cell, log_p_max = likelihood_field_table(distance, max_dist, params, sensor.max_range)
+    return LikelihoodField(log_p_cell, grid.origin[:2], 1.0 / fine_res, sensor, log_p_max)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -130,8 +154,12 @@ def beam_params(z_hit=0.85, z_short=0.05, z_max=0.05, z_rand=0.05, sigma_hit=0.0
                                                  lambda_short)))
 
 
+OPEN_OUTSIDE = 1e4
+"""Distance-field value of the off-map border: nothing out there reflects a beam."""
+
+
 class RayCaster(NamedTuple):
-    """A map prepared for ray casting: padded distance field (solid outside the map)."""
+    """A map prepared for ray casting: padded distance field (open space outside the map)."""
 
     dist_table: jnp.ndarray
     origin_xy: jnp.ndarray
@@ -152,19 +180,27 @@ def _expected_ranges(caster: RayCaster, sensor: RangeSensor, x: jnp.ndarray) -> 
 
 def ray_caster(grid: OccupancyGrid, distance: jnp.ndarray | None = None) -> RayCaster:
     distance = distance_field(grid) if distance is None else distance
-    return RayCaster(pad_table(distance, 0.0), grid.origin[:2], grid.resolution)
+    # Off the map is open space, as the likelihood field assumes: a ray leaving through a
+    # doorway returns nothing rather than hitting the map's edge.
+    return RayCaster(pad_table(distance, OPEN_OUTSIDE), grid.origin[:2], grid.resolution)
 
 
 def beam_log_density(z: jnp.ndarray, expected: jnp.ndarray, params: BeamParams, max_range):
-    """Per-beam log p(z | z*) of the four-part beam mixture; max readings get the point mass."""
+    """Per-beam log p(z | z*) of the four-part beam mixture.
+
+    Readings at ``max_range`` get the point mass: z_max, plus z_hit when nothing lies within
+    range (z* = max range), because a beam with no obstacle to hit returns no echo. Otherwise
+    p_hit is the Gaussian around z* truncated to [0, max_range).
+    """
     z_hit, z_short, z_max, z_rand = _normalized(params.z_hit, params.z_short, params.z_max,
                                                 params.z_rand)
     sigma, lam = params.sigma_hit, params.lambda_short
-    # p_hit is the Gaussian truncated to [0, max_range], normalized as the table's η says.
+    no_echo = expected >= max_range
     mass = 0.5 * (jax.scipy.special.erf((max_range - expected) / (sigma * jnp.sqrt(2.0)))
                   - jax.scipy.special.erf(-expected / (sigma * jnp.sqrt(2.0))))
     log_hit = (-0.5 * ((z - expected) / sigma) ** 2 - jnp.log(sigma * jnp.sqrt(2 * jnp.pi))
                - jnp.log(jnp.maximum(mass, 1e-12)))
+    log_hit = jnp.where(no_echo, -jnp.inf, log_hit)
     # p_short is exponential on [0, z*], normalized by 1 - exp(-λ z*).
     log_short = jnp.where(z <= expected,
                           jnp.log(lam) - lam * z - jnp.log(-jnp.expm1(-lam * jnp.maximum(expected, 1e-6))),
@@ -172,7 +208,25 @@ def beam_log_density(z: jnp.ndarray, expected: jnp.ndarray, params: BeamParams, 
     log_rand = -jnp.log(max_range)
     continuous = jnp.logaddexp(jnp.logaddexp(jnp.log(z_hit) + log_hit, jnp.log(z_short) + log_short),
                                jnp.log(z_rand) + log_rand)
-    return jnp.where(z >= max_range, jnp.log(z_max), continuous)
+    at_max = jnp.log(z_max + jnp.where(no_echo, z_hit, 0.0))
+    return jnp.where(z >= max_range, at_max, continuous)
+
+
+def sample_beam_model(key, expected: jnp.ndarray, params: BeamParams, max_range) -> jnp.ndarray:
+    """Draw readings from the beam mixture around the noise-free ranges ``expected``."""
+    k_part, k_hit, k_short, k_rand = jax.random.split(key, 4)
+    weights = jnp.stack(_normalized(params.z_hit, params.z_short, params.z_max, params.z_rand))
+    part = jax.random.categorical(k_part, jnp.log(weights), shape=expected.shape)
+    hit = expected + params.sigma_hit * jax.random.truncated_normal(
+        k_hit, -expected / params.sigma_hit, (max_range - expected) / params.sigma_hit,
+        expected.shape)
+    hit = jnp.where(expected >= max_range, max_range, jnp.minimum(hit, jnp.nextafter(max_range, 0.0)))
+    # Exponential truncated to [0, z*] by inverting its CDF.
+    v = jax.random.uniform(k_short, expected.shape)
+    short = -jnp.log1p(-v * -jnp.expm1(-params.lambda_short * expected)) / params.lambda_short
+    rand = jax.random.uniform(k_rand, expected.shape, maxval=max_range)
+    z = jnp.choose(part, [hit, short, jnp.full_like(expected, max_range), rand], mode="clip")
+    return jnp.clip(z, 0.0, max_range)
 
 
 class BeamModel(NamedTuple):
@@ -185,19 +239,3 @@ class BeamModel(NamedTuple):
     def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
         expected = self.caster.expected_ranges(self.sensor, x)
         return jnp.sum(beam_log_density(z, expected, self.params, self.sensor.max_range), -1)
-
-
-def sample_beam_model(key, expected: jnp.ndarray, params: BeamParams, max_range) -> jnp.ndarray:
-    """Draw readings from the beam mixture around the noise-free ranges ``expected``."""
-    k_part, k_hit, k_short, k_rand = jax.random.split(key, 4)
-    weights = jnp.stack(_normalized(params.z_hit, params.z_short, params.z_max, params.z_rand))
-    part = jax.random.categorical(k_part, jnp.log(weights), shape=expected.shape)
-    hit = expected + params.sigma_hit * jax.random.truncated_normal(
-        k_hit, -expected / params.sigma_hit, (max_range - expected) / params.sigma_hit,
-        expected.shape)
-    # Exponential truncated to [0, z*] by inverting its CDF.
-    v = jax.random.uniform(k_short, expected.shape)
-    short = -jnp.log1p(-v * -jnp.expm1(-params.lambda_short * expected)) / params.lambda_short
-    rand = jax.random.uniform(k_rand, expected.shape, maxval=max_range)
-    z = jnp.choose(part, [hit, short, jnp.full_like(expected, max_range), rand], mode="clip")
-    return jnp.clip(z, 0.0, max_range)

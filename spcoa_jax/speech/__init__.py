@@ -1,0 +1,1 @@
+from spcoa_jax.speech.segment import Segmentation, segment  # noqa: F401

@@ -10,7 +10,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
+
+from kernels.distance import edt
 
 
 class OccupancyGrid(NamedTuple):
@@ -54,3 +58,46 @@ def free_mask(grid: OccupancyGrid, occupied_thresh: float = 0.65, free_thresh: f
     """Cells a robot may stand in: known and below the free threshold."""
     del occupied_thresh  # the free set only depends on the free threshold
     return (~grid.unknown) & (grid.occupancy < free_thresh)
+
+
+def occupied_mask(grid: OccupancyGrid, occupied_thresh: float = 0.65) -> jnp.ndarray:
+    """Cells that block the robot and reflect the beams: known and above the occupied threshold."""
+    return (~grid.unknown) & (grid.occupancy > occupied_thresh)
+
+
+def distance_field(grid: OccupancyGrid, occupied_thresh: float = 0.65,
+                   max_dist: float | None = 2.0) -> jnp.ndarray:
+    """Metres from each cell centre to the nearest occupied cell centre (float32 [H, W]).
+
+    What the likelihood-field sensor model looks up. Unknown cells do not count as occupied.
+    Capped at ``max_dist`` (``None``: no cap) because beyond a few sigma of the hit noise every
+    distance scores the same, and the cap keeps a map without obstacles finite.
+    """
+    d = edt(occupied_mask(grid, occupied_thresh)) * grid.resolution
+    return d if max_dist is None else jnp.minimum(d, jnp.float32(max_dist))
+
+
+def free_cells(grid: OccupancyGrid, free_thresh: float = 0.196) -> np.ndarray:
+    """Host-side int32 [F, 2] (row, col) of the free cells, in row-major order."""
+    return np.argwhere(np.asarray(free_mask(grid, free_thresh=free_thresh))).astype(np.int32)
+
+
+def sample_free_poses(key: jax.Array, grid: OccupancyGrid, n: int,
+                      free_thresh: float = 0.196) -> jnp.ndarray:
+    """``n`` poses (x, y, yaw) uniform over the free area: float32 [n, 3].
+
+    A cell is drawn uniformly among the free ones by inverting the running count of free cells
+    (static shapes, so it runs under jit with a traced grid), the position uniformly inside it,
+    the yaw uniformly in [-pi, pi). The grid must have at least one free cell.
+    """
+    k_cell, k_in, k_yaw = jax.random.split(key, 3)
+    free = free_mask(grid, free_thresh=free_thresh).ravel()
+    count = jnp.cumsum(free, dtype=jnp.int32)
+    j = jax.random.randint(k_cell, (n,), 0, count[-1])
+    flat = jnp.searchsorted(count, j, side="right").astype(jnp.int32)
+    row, col = jnp.divmod(flat, grid.occupancy.shape[1])
+    # Kept 0.1 % off the cell edges so float32 rounding never moves a sample into a neighbour.
+    inside = jax.random.uniform(k_in, (n, 2), minval=1e-3, maxval=1.0 - 1e-3)
+    xy = grid.origin[:2] + (jnp.stack([col, row], -1).astype(jnp.float32) + inside) * grid.resolution
+    yaw = jax.random.uniform(k_yaw, (n,), minval=-jnp.pi, maxval=jnp.pi)
+    return jnp.concatenate([xy, yaw[:, None]], -1)

@@ -1,0 +1,51 @@
+"""``spcoa bench gibbs``: blocked-Gibbs chain-iterations per second on synthetic data."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+
+from spcoa_jax.concepts.fit import _fit_chains, chain_keys
+from spcoa_jax.concepts.hyper import Hyper
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--chains", type=int, default=1000)
+    parser.add_argument("--N", type=int, default=90)
+    parser.add_argument("--L", type=int, default=50)
+    parser.add_argument("--K", type=int, default=50)
+    parser.add_argument("--V", type=int, default=200)
+    parser.add_argument("--iterations", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=2)
+
+
+def synthetic(key, N: int, V: int, places: int = 8, words_per_utterance: int = 5):
+    """Positions around ``places`` centres (metres) and bags of words with one name per place."""
+    k_place, k_x, k_w = jax.random.split(key, 3)
+    place = jax.random.randint(k_place, (N,), 0, places)
+    centres = jnp.stack([jnp.cos(jnp.arange(places)), jnp.sin(jnp.arange(places))], 1) * 3.0
+    x = centres[place] + 0.2 * jax.random.normal(k_x, (N, 2))
+    others = jax.random.randint(k_w, (N, words_per_utterance - 1), places, V)
+    tokens = jnp.concatenate([place[:, None], others], axis=1)
+    O = jax.vmap(lambda t: jnp.zeros(V).at[t].add(1.0))(tokens)
+    return x, O
+
+
+def run(args: argparse.Namespace) -> dict:
+    hyper = Hyper(L=args.L, K=args.K)
+    x, O = synthetic(jax.random.key(0), args.N, args.V)
+    keys = chain_keys(jax.random.key(1), args.chains)
+    t0 = time.perf_counter()
+    jax.block_until_ready(_fit_chains(keys, x, O, hyper, args.iterations, 0))
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(_fit_chains(keys, x, O, hyper, args.iterations, 0))
+        best = min(best, time.perf_counter() - t0)
+    return {"chain_iterations_per_s": args.chains * args.iterations / best,
+            "seconds": best, "compile_and_first_run_s": compile_s, "chains": args.chains,
+            "iterations": args.iterations, "N": args.N, "L": args.L, "K": args.K, "V": args.V}

@@ -1,0 +1,24 @@
+"""The DPM baseline of §IV-C: a weak-limit Dirichlet-process mixture of unigrams over the words
+alone. It is SpCoA with a single position distribution (K = 1): then φ_l = 1 and every
+position term is the same for all concepts, so eq. 13 reduces to Mult(O_t | W_l) π_l and the
+sweep is exactly the DPM's Gibbs sampler, with the same hyper-parameters."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from spcoa_jax.concepts.fit import FitResult, fit
+from spcoa_jax.concepts.hyper import Hyper
+
+
+def dpm_hyper(hyper: Hyper) -> Hyper:
+    """The same hyper-parameters with the position model reduced to one distribution."""
+    return hyper._replace(K=1)
+
+
+def fit_dpm(key, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
+            select: str = "joint") -> FitResult:
+    """Fit the DPM of unigrams to bags of words O [N, V]; positions play no part."""
+    O = jnp.asarray(O, jnp.float32)
+    x = jnp.zeros((O.shape[0], 2), jnp.float32)
+    return fit(key, x, O, dpm_hyper(hyper), chains=chains, iterations=iterations, select=select)

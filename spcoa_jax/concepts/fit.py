@@ -1,0 +1,104 @@
+"""``fit``: many Gibbs chains at once (``vmap``, sharded over devices when there are several),
+each scored, and one selected."""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from spcoa_jax.concepts.gibbs import GibbsState, run_chain
+from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
+from spcoa_jax.concepts.likelihood import log_likelihood
+from spcoa_jax.concepts.words import mi_word_weights
+from spcoa_jax.errors import SpcoaError
+
+SELECTIONS = ("joint", "likelihood", "mi")
+WORD_MODES = ("all", "mi")
+
+
+class FitResult(NamedTuple):
+    """Per-chain final samples and scores, and the index of the selected chain."""
+
+    state: GibbsState           # leaves have a leading [chains] axis
+    log_joint: jax.Array        # [chains] log p(x, O, C, i | h), Θ integrated out
+    log_likelihood: jax.Array   # [chains] Σ_t log p(x_t, O_t | Θ)
+    mutual_information: jax.Array  # [chains] I(word; concept) of the chain's word counts
+    selected: int
+    word_weights: jax.Array     # [V] weights the words' counts were fitted with (1 = as heard)
+
+
+def word_concept_mutual_information(O, C, L: int):
+    """I(w; C) in nats from the joint counts n_lv of words and concepts (the authors' criterion)."""
+    n_lv = jax.nn.one_hot(C, L, dtype=jnp.float32).T @ O
+    p = n_lv / jnp.maximum(n_lv.sum(), 1.0)
+    outer = p.sum(1, keepdims=True) * p.sum(0, keepdims=True)
+    return jnp.sum(jnp.where(p > 0, p * (jnp.log(jnp.where(p > 0, p, 1.0))
+                                         - jnp.log(jnp.where(p > 0, outer, 1.0))), 0.0))
+
+
+@partial(jax.jit, static_argnames=("hyper", "iterations", "anneal"))
+def _fit_chains(keys, x, O, hyper: Hyper, iterations: int, anneal: int):
+    def one(key):
+        s = run_chain(key, x, O, hyper, iterations, anneal)
+        return (s, log_joint_collapsed(x, O, s.C, s.i, hyper), log_likelihood(s.theta, x, O),
+                word_concept_mutual_information(O, s.C, hyper.L))
+    return jax.vmap(one)(keys)
+
+
+def chain_keys(key, chains: int):
+    """Chain c's key is fold_in(key, c): the same chain gets the same draws on any device count."""
+    keys = jax.vmap(lambda c: jax.random.fold_in(key, c))(jnp.arange(chains))
+    devices = jax.devices()
+    if len(devices) > 1 and chains % len(devices) == 0:
+        mesh = Mesh(np.array(devices), ("chains",))
+        keys = jax.device_put(keys, NamedSharding(mesh, PartitionSpec("chains")))
+    return keys
+
+
+def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
+        anneal: int = 0, select: str = "joint", words: str = "all") -> FitResult:
+    """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
+    of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
+    mutual information.
+
+    ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
+    each word by its mutual information with the selected chain's position clusters
+    (:func:`~spcoa_jax.concepts.words.mi_word_weights`), then fits the weighted counts.
+    """
+    if select not in SELECTIONS:
+        raise SpcoaError(f"unknown chain selection {select!r}; expected one of {SELECTIONS}",
+                         key="select")
+    if words not in WORD_MODES:
+        raise SpcoaError(f"unknown word mode {words!r}; expected one of {WORD_MODES}", key="words")
+    x = jnp.asarray(x, jnp.float32)
+    O = jnp.asarray(O, jnp.float32)
+    if x.ndim != 2 or O.ndim != 2 or x.shape[0] != O.shape[0] or x.shape[0] == 0:
+        raise SpcoaError(f"expected x [N, D] and O [N, V] with the same N >= 1, got "
+                         f"{x.shape} and {O.shape}", key="x/O")
+    weights = jnp.ones(O.shape[1], jnp.float32)
+    if words == "mi":
+        key, k_positions = jax.random.split(key)
+        place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), hyper,
+                            iterations, anneal)
+        weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
+    state, lj, ll, mi = _fit_chains(chain_keys(key, chains), x, O * weights, hyper, iterations,
+                                    anneal)
+    score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
+    return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights)
+
+
+def selected_state(result: FitResult) -> GibbsState:
+    """The selected chain's final state (no chain axis)."""
+    return jax.tree.map(lambda a: a[result.selected], result.state)
+
+
+def concepts_used(C, L: int):
+    """Number of concepts holding at least one datum."""
+    return int(jnp.sum(jnp.bincount(jnp.asarray(C), length=L) > 0))
+
+

@@ -1,0 +1,51 @@
+"""Save and load a learned Θ: ``theta.npz`` (arrays) and ``theta.json`` (vocabulary, hyper),
+each written to a temporary file first and renamed, so a reader never sees half a result."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from spcoa_jax.concepts.hyper import Hyper, Theta
+from spcoa_jax.errors import SpcoaError
+
+
+def _atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def save_theta(folder, theta: Theta, vocab, hyper: Hyper, extra: dict | None = None) -> None:
+    """Write Θ with its vocabulary (one word per column of W) and hyper-parameters."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    arrays = {k: np.asarray(v) for k, v in theta._asdict().items()}
+    _atomic(folder / "theta.npz", lambda f: np.savez(f, **arrays))
+    meta = {"vocab": list(vocab), "hyper": hyper._asdict(), **(extra or {})}
+    _atomic(folder / "theta.json", lambda f: f.write(json.dumps(meta, ensure_ascii=False).encode()))
+
+
+def load_theta(folder):
+    """(Θ, vocab, hyper, meta) from a folder written by :func:`save_theta`."""
+    folder = Path(folder)
+    try:
+        meta = json.loads((folder / "theta.json").read_text(encoding="utf-8"))
+        with np.load(folder / "theta.npz") as z:
+            theta = Theta(**{k: np.asarray(z[k]) for k in Theta._fields})
+    except (OSError, ValueError, KeyError) as err:
+        raise SpcoaError(f"expected theta.npz and theta.json from 'spcoa learn --out' ({err})",
+                         path=folder) from err
+    h = meta.get("hyper", {})
+    hyper = Hyper(**{k: (tuple(map(tuple, v)) if k == "V0" else tuple(v) if k == "m0" else v)
+                     for k, v in h.items()})
+    if theta.log_W.shape[1] != len(meta.get("vocab", [])):
+        raise SpcoaError(f"expected {theta.log_W.shape[1]} words in 'vocab'",
+                         path=folder / "theta.json", key="vocab")
+    return theta, tuple(meta["vocab"]), hyper, meta

@@ -1,0 +1,96 @@
+"""A localization problem: everything one MCL run needs, from a built-in world or a dataset.
+
+Problems of one source share shapes (after :func:`stack` pads the streams), so a batch of
+trials runs as one ``vmap`` of :func:`spcoa_jax.localize.mcl.mcl`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from spcoa_jax.localize.motion import OdometryNoise, make_noise
+from spcoa_jax.localize.sensor import LikelihoodFieldParams, RangeSensor, likelihood_field_params
+from spcoa_jax.world.grid import OccupancyGrid
+from spcoa_jax.world.stream import Stream
+
+# Fitted to SIGVerseV2's own stream by ``spcoa calibrate --data`` (see localize/calibrate.py):
+# the dataset's sensor geometry is undocumented, so these are its measured parameters.
+SIGVERSE_LF = dict(z_hit=0.6, z_rand=0.4, z_max=0.05, sigma_hit=0.1)
+SIGVERSE_NOISE = (0.05, 0.02, 0.05, 0.02)
+BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
+# MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
+# treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
+# weights overconfident; with 16 the fixed-lag smoother improves on the filter (measured on
+# room seeds 0-1: teaching error 2.13/2.00 cm filtered vs 1.94/1.97 cm smoothed at lag 100,
+# while all 64 beams gave 1.66 vs 1.67 cm), as amcl's max_beams does for the same reason.
+BUILTIN_BEAM_STRIDE = 4
+
+
+class Problem(NamedTuple):
+    """stream: the run; teach_steps [N]: stream steps of the teaching utterances;
+    valid [T]: steps that are real (False on padding added by :func:`stack`)."""
+
+    grid: OccupancyGrid
+    sensor: RangeSensor
+    lf_params: LikelihoodFieldParams
+    noise: OdometryNoise
+    stream: Stream
+    teach_steps: np.ndarray
+    valid: np.ndarray
+
+
+def world_problem(world: str, seed: int, beam_stride: int = BUILTIN_BEAM_STRIDE) -> Problem:
+    """Trial ``seed`` of a built-in world (generated; its true poses are exact), weighting
+    every ``beam_stride``-th beam."""
+    from spcoa_jax.world.scenario import make_trial
+
+    trial = make_trial(world, seed)
+    sensor = trial.sensor._replace(angles=trial.sensor.angles[::beam_stride])
+    stream = trial.stream._replace(z=trial.stream.z[:, ::beam_stride])
+    return Problem(trial.grid, sensor, likelihood_field_params(**BUILTIN_LF),
+                   trial.odometry_noise, stream, trial.teach_steps,
+                   np.ones(trial.stream.u.shape[0], bool))
+
+
+def data_problem(path: str | Path) -> Problem:
+    """The stream of a SpCoDataset folder (SIGVerseV2's; true poses exact at teaching steps)."""
+    from spcoa_jax.world.spcodataset import load_spcodataset
+    from spcoa_jax.errors import SpcoaError
+
+    data = load_spcodataset(path)
+    if data.stream is None:
+        raise SpcoaError("the dataset has no stream_data/ to localize on", path=path)
+    return Problem(data.grid, data.sensor, likelihood_field_params(**SIGVERSE_LF),
+                   make_noise(*SIGVERSE_NOISE), data.stream, np.asarray(data.teach_steps),
+                   np.ones(data.stream.u.shape[0], bool))
+
+
+def pad(problem: Problem, steps: int) -> Problem:
+    """Extend the stream to ``steps`` with steps that change nothing: no motion (the motion
+    noise vanishes with it) and max-range scans (the likelihood field gives every particle the
+    same weight for them)."""
+    extra = steps - problem.stream.u.shape[0]
+    if extra == 0:
+        return problem
+    s = problem.stream
+    stream = Stream(jnp.concatenate([s.u, jnp.zeros((extra, 3), s.u.dtype)]),
+                    jnp.concatenate([s.z, jnp.full((extra, s.z.shape[1]), problem.sensor.max_range)]),
+                    jnp.concatenate([s.x_true, jnp.repeat(s.x_true[-1:], extra, 0)]), s.x0)
+    return problem._replace(stream=stream, valid=np.concatenate([problem.valid, np.zeros(extra, bool)]))
+
+
+def stack(problems: list[Problem]) -> Problem:
+    """One batched Problem (leading trial axis) from problems with the same map shape."""
+    steps = max(p.stream.u.shape[0] for p in problems)
+    padded = [pad(p, steps) for p in problems]
+    teach = [p.teach_steps for p in padded]
+    if len({t.shape for t in teach}) != 1:
+        raise ValueError("trials must have the same number of teaching events to be stacked")
+    arrays = [p._replace(teach_steps=None, valid=None) for p in padded]
+    batched = jax.tree.map(lambda *xs: jnp.stack(xs), *arrays)
+    return batched._replace(teach_steps=np.stack(teach), valid=np.stack([p.valid for p in padded]))

@@ -1,0 +1,121 @@
+"""The word language model of latticelm / NPYLM: a hierarchical Pitman-Yor word bigram whose base
+measure is a hierarchical Pitman-Yor syllable bigram spelling model (Mochihashi et al. 2009,
+Neubig et al. 2012).
+
+p(w | v) = (c_vw - d2 t_vw + (theta2 + d2 T_v) p1(w)) / (theta2 + C_v)    (v: previous word or BOS)
+p1(w)    = (c_w - d1 t_w + (theta1 + d1 T) p0(w)) / (theta1 + C)
+p0(w)    = (1 - EOS_BASE) prod_k p(s_k | s_{k-1}) p(EOW | s_K), s_0 = BOW;  p0(EOS) = EOS_BASE.
+The syllable bigram backs off to a syllable unigram and that to uniform. A table opened at one
+level seats a customer at the next (a bigram table seats w in the unigram; a unigram table seats
+the word's spelling in the syllable model), so new words are cheap once their syllables are
+common, and a word that follows many different words is cheap after any of them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from spcoa_jax.speech.pitman_yor import Restaurants
+from spcoa_jax.speech.syllables import S
+
+EOW = S
+"""Dish index of end-of-word in the syllable model; as a context the same index means BOW."""
+EOS_BASE = 0.1
+"""Base-measure mass of the end of an utterance (a word of its own in the bigram)."""
+_PAD = (S + 1) ** 2
+
+
+def spelling_pairs(types: np.ndarray) -> np.ndarray:
+    """[W, K] word types (syllable ids, -1 padded) -> [W, K+1] flat (context, dish) cells of the
+    bigrams BOW s1, s1 s2, …, sK EOW; padding points at cell ``(S+1)**2``, which scores 0."""
+    w, k = types.shape
+    length = (types >= 0).sum(1)
+    prev = np.concatenate([np.full((w, 1), S), np.where(types >= 0, types, S)], 1)
+    nxt = np.concatenate([types, np.full((w, 1), -1)], 1)
+    nxt = np.where(np.arange(k + 1) == length[:, None], EOW, nxt)
+    return np.where(nxt >= 0, prev * (S + 1) + nxt, _PAD).astype(np.int64)
+
+
+class WordModel:
+    """Word bigram HPYLM over a fixed table of ``W`` word types; ``W`` is BOS as a context, EOS as a dish."""
+
+    def __init__(self, types: np.ndarray):
+        self.W = types.shape[0]
+        self.pairs = spelling_pairs(types)
+        self._spelled: dict[int, tuple[tuple[int, int], ...]] = {}
+        self.word2 = Restaurants(self.W + 1, self.W + 1, d=0.5, theta=1.0, dense=False)
+        self.word1 = Restaurants(1, self.W + 1, d=0.5, theta=1.0)
+        self.bigram = Restaurants(S + 1, S + 1, d=0.5, theta=1.0)
+        self.unigram = Restaurants(1, S + 1, d=0.5, theta=1.0)
+        self._uniform = 1.0 / (S + 1)
+
+    def log_cells(self, cells: np.ndarray) -> np.ndarray:
+        """log p(dish | context) of spelling-model cells (flat ids; the padding cell scores 0)."""
+        real = cells < _PAD
+        h, s = np.divmod(np.where(real, cells, 0), S + 1)
+        u, b = self.unigram, self.bigram
+        p1 = (u.c[0] - u.d * u.t[0] + (u.theta + u.d * u.t_total[0]) * self._uniform) / (u.theta + u.c_total[0])
+        flat = h * (S + 1) + s
+        p2 = ((b.c.ravel()[flat] - b.d * b.t.ravel()[flat] + (b.theta + b.d * b.t_total[h]) * p1[s])
+              / (b.theta + b.c_total[h]))
+        return np.where(real, np.log(p2), 0.0)
+
+    def unigram_prob(self, w: np.ndarray, log_p0: np.ndarray) -> np.ndarray:
+        """p1(w) of word types ``w`` (EOS allowed) whose base-measure log-probabilities are ``log_p0``."""
+        return self.word1.predictive(0, w, np.exp(log_p0))
+
+    def log_p0(self, w: int) -> float:
+        """log p0(w) at the current seating (scalar; EOS included)."""
+        if w == self.W:
+            return math.log(EOS_BASE)
+        u, b = self.unigram, self.bigram
+        lp = math.log(1.0 - EOS_BASE)
+        for h, s in self._spelling(w):
+            p1 = ((int(u.c[0, s]) - u.d * int(u.t[0, s]) + (u.theta + u.d * int(u.t_total[0])) * self._uniform)
+                  / (u.theta + int(u.c_total[0])))
+            lp += math.log((int(b.c[h, s]) - b.d * int(b.t[h, s]) + (b.theta + b.d * int(b.t_total[h])) * p1)
+                           / (b.theta + int(b.c_total[h])))
+        return lp
+
+    def log_prob(self, v: int, w: int) -> float:
+        """log p(w | v) (scalar, for tests and checks)."""
+        p1 = self.word1.predictive1(0, w, math.exp(self.log_p0(w)))
+        return math.log(self.word2.predictive1(v, w, p1))
+
+    def add(self, rng, words) -> None:
+        """Seat an utterance: the bigrams BOS w1, w1 w2, …, wn EOS."""
+        for v, w in zip([self.W, *words], [*words, self.W]):
+            p0 = math.exp(self.log_p0(w))
+            if self.word2.add(rng, v, w, self.word1.predictive1(0, w, p0)):
+                if self.word1.add(rng, 0, w, p0) and w != self.W:
+                    self._spell(rng, w)
+
+    def _spelling(self, w: int) -> tuple[tuple[int, int], ...]:
+        """The (context, syllable) bigrams of word type ``w``'s spelling (cached)."""
+        cells = self._spelled.get(w)
+        if cells is None:
+            cells = self._spelled[w] = tuple(divmod(int(c), S + 1) for c in self.pairs[w] if c < _PAD)
+        return cells
+
+    def _spell(self, rng, w: int) -> None:
+        u = self.unigram
+        for h, s in self._spelling(w):
+            p1 = ((int(u.c[0, s]) - u.d * int(u.t[0, s]) + (u.theta + u.d * int(u.t_total[0])) * self._uniform)
+                  / (u.theta + int(u.c_total[0])))
+            if self.bigram.add(rng, h, s, p1):
+                u.add(rng, 0, s, self._uniform)
+
+    def remove(self, rng, words) -> None:
+        """Unseat an utterance seated by ``add``."""
+        for v, w in zip([self.W, *words], [*words, self.W]):
+            if self.word2.remove(rng, v, w) and self.word1.remove(rng, 0, w) and w != self.W:
+                for h, s in self._spelling(w):
+                    if self.bigram.remove(rng, h, s):
+                        self.unigram.remove(rng, 0, s)
+
+    def resample(self, rng) -> None:
+        """Resample every level's discount and strength."""
+        for r in (self.word2, self.word1, self.bigram, self.unigram):
+            r.resample(rng)

@@ -1,0 +1,144 @@
+"""Pitman-Yor restaurants on the host: seating arrangements, predictive probabilities, hyper-parameters.
+
+Why on the host: a blocked Gibbs step removes and re-adds one utterance's few words, and each
+add or remove may open or close tables recursively up the hierarchy; the number of tables and
+word types grows and shrinks as the sampler runs. That is a handful of tiny, data-dependent
+updates per utterance, which numpy does in microseconds, while fixed-capacity JAX state would
+recompile or waste memory. What is heavy (the forward sums over a lattice) stays vectorized.
+
+One ``Restaurants`` holds one level of a hierarchy: ``H`` contexts (restaurants) sharing a
+discount ``d`` and strength ``theta`` (Teh 2006), over ``D`` dishes. Per-dish counts are dense
+[H, D] arrays (for vectorized look-ups) where that is small, and only the seating dictionary
+where it is not (a word bigram: one context per word type).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class Restaurants:
+    """Customers ``c[h, w]`` and tables ``t[h, w]`` of dish ``w`` in context ``h``, with each table's size."""
+
+    def __init__(self, n_contexts: int, n_dishes: int, d: float = 0.5, theta: float = 1.0,
+                 dense: bool = True):
+        self.c = np.zeros((n_contexts, n_dishes), np.int64) if dense else None
+        self.t = np.zeros((n_contexts, n_dishes), np.int64) if dense else None
+        self.c_total = np.zeros(n_contexts, np.int64)
+        self.t_total = np.zeros(n_contexts, np.int64)
+        self.tables: dict[int, dict[int, list[int]]] = {}  # context -> dish -> table sizes
+        self.d, self.theta = float(d), float(theta)
+
+    def predictive(self, h, w, base):
+        """p(w | h) (arrays or scalars; ``base``: the parent's p(w)), eq. of Teh 2006. Dense only."""
+        return ((self.c[h, w] - self.d * self.t[h, w] + (self.theta + self.d * self.t_total[h]) * base)
+                / (self.theta + self.c_total[h]))
+
+    def predictive1(self, h: int, w: int, base: float) -> float:
+        """Scalar p(w | h), read from the seating (any storage)."""
+        sizes = self.tables.get(h, {}).get(w, ())
+        return ((sum(sizes) - self.d * len(sizes) + (self.theta + self.d * int(self.t_total[h])) * base)
+                / (self.theta + int(self.c_total[h])))
+
+    def backoff(self, h):
+        """Weight of the parent in p(· | h): (theta + d T_h) / (theta + C_h)."""
+        return (self.theta + self.d * self.t_total[h]) / (self.theta + self.c_total[h])
+
+    def seen(self, h: int, weight: float = 1.0):
+        """The dishes served in context ``h`` and their own part of p(w | h), (c - d t) / (theta + C)."""
+        dishes = self.tables.get(h)
+        if not dishes:
+            return [], []
+        z = weight / (self.theta + int(self.c_total[h]))
+        return list(dishes), [(sum(s) - self.d * len(s)) * z for s in dishes.values()]
+
+    def add(self, rng, h: int, w: int, base_w: float) -> bool:
+        """Seat a customer for dish ``w``; True when it opened a table (the parent gets one too)."""
+        sizes = self.tables.setdefault(h, {}).setdefault(w, [])
+        k = _draw(rng, [n - self.d for n in sizes], (self.theta + self.d * self.t_total[h]) * base_w)
+        self.c_total[h] += 1
+        if self.c is not None:
+            self.c[h, w] += 1
+        if k < len(sizes):
+            sizes[k] += 1
+            return False
+        sizes.append(1)
+        self.t_total[h] += 1
+        if self.t is not None:
+            self.t[h, w] += 1
+        return True
+
+    def remove(self, rng, h: int, w: int) -> bool:
+        """Unseat a customer of dish ``w`` (a table chosen by size); True when its table closed."""
+        dishes = self.tables[h]
+        sizes = dishes[w]
+        k = _draw(rng, sizes, 0.0) if len(sizes) > 1 else 0
+        sizes[k] -= 1
+        self.c_total[h] -= 1
+        if self.c is not None:
+            self.c[h, w] -= 1
+        if sizes[k]:
+            return False
+        sizes.pop(k)
+        if not sizes:
+            del dishes[w]
+            if not dishes:
+                del self.tables[h]
+        self.t_total[h] -= 1
+        if self.t is not None:
+            self.t[h, w] -= 1
+        return True
+
+    def table_sizes(self) -> np.ndarray:
+        return np.array([s for dishes in self.tables.values() for v in dishes.values() for s in v], np.int64)
+
+    def resample(self, rng, a_d=1.0, b_d=1.0, shape=1.0, rate=1.0) -> None:
+        """Draw ``d`` ~ Beta and ``theta`` ~ Gamma given the seating (Teh 2006, auxiliary variables)."""
+        d, theta = self.d, self.theta
+        busy = self.t_total > 0
+        c, t = self.c_total[busy], self.t_total[busy]
+        x = rng.beta(theta + 1.0, np.maximum(c - 1, 1)) if c.size else np.ones(0)
+        x = np.where(c >= 2, x, 1.0)
+        i = np.concatenate([np.arange(1, n) for n in t]) if t.size else np.zeros(0)
+        y = rng.random(i.size) < theta / (theta + d * i)
+        sizes = self.table_sizes()
+        j = np.concatenate([np.arange(1, s) for s in sizes]) if sizes.size else np.zeros(0)
+        z = rng.random(j.size) < (j - 1) / (j - d)
+        self.d = float(np.clip(rng.beta(a_d + np.sum(~y), b_d + np.sum(~z)), 1e-3, 0.999))
+        self.theta = float(max(rng.gamma(shape + y.sum(), 1.0 / (rate - np.log(x).sum())), 1e-3))
+
+    def customers(self, w: int) -> int:
+        """Customers of dish ``w`` over all contexts (for tests)."""
+        return sum(sum(dishes.get(w, ())) for dishes in self.tables.values())
+
+    def tables_of(self, w: int) -> int:
+        """Tables serving dish ``w`` over all contexts (for tests)."""
+        return sum(len(dishes.get(w, ())) for dishes in self.tables.values())
+
+    def check(self) -> None:
+        """Raise AssertionError if counts and table sizes disagree (for tests)."""
+        c_total = np.zeros_like(self.c_total)
+        t_total = np.zeros_like(self.t_total)
+        c = None if self.c is None else np.zeros_like(self.c)
+        t = None if self.t is None else np.zeros_like(self.t)
+        for h, dishes in self.tables.items():
+            assert dishes, h
+            for w, sizes in dishes.items():
+                assert sizes and min(sizes) > 0, (h, w, sizes)
+                c_total[h] += sum(sizes)
+                t_total[h] += len(sizes)
+                if c is not None:
+                    c[h, w], t[h, w] = sum(sizes), len(sizes)
+        assert (c_total == self.c_total).all() and (t_total == self.t_total).all()
+        if c is not None:
+            assert (c == self.c).all() and (t == self.t).all()
+
+
+def _draw(rng, weights: list, extra: float) -> int:
+    """Index into ``weights`` + [extra], proportionally (plain Python: the lists are short)."""
+    r = rng.random() * (sum(weights) + extra)
+    for k, w in enumerate(weights):
+        r -= w
+        if r < 0:
+            return k
+    return len(weights)

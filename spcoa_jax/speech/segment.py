@@ -1,0 +1,359 @@
+"""Unsupervised word discovery: ``segment(key, lattices_or_strings, method=…)``.
+
+- ``lattice``: latticelm (Neubig et al. 2012). Blocked Gibbs over utterances: remove the
+  utterance's words from the word bigram language model (``npylm.WordModel``), draw a path
+  through its lattice *and* a segmentation of it jointly by forward filtering (exact sum over
+  all paths, segmentations and previous words) and backward sampling, add the words back.
+  Arc scores are scaled by an acoustic-model weight ``amw``; the acoustic scores are annealed
+  (their inverse temperature rises from ``beta0`` to 1; the language model is not tempered, which
+  keeps the bigram's forward sum factorized, see ``sample_words``), and the Pitman-Yor
+  hyper-parameters are resampled after every sweep. The result is each utterance's most
+  probable path and segmentation under the final model.
+- ``nbest1``: the same sampler on the recognizer's 1-best string (1-best NPYLM).
+- ``bos``: bag of syllables, every syllable of the 1-best is a word.
+
+The forward pass is vectorized with numpy: each utterance's candidate words (lattice paths of
+up to ``max_word`` syllables, within ``beam`` nats of the best path of that start and length)
+are enumerated once; a draw scores all of them at once and sums over segmentations with one
+small linear solve over the lattice nodes and the few words that start a bigram the model has
+seen.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech.lattice import Lattice, best_path, chain
+from spcoa_jax.speech.npylm import EOS_BASE, WordModel, spelling_pairs
+from spcoa_jax.speech.syllables import S, syllables_to_romaji
+
+METHODS = ("lattice", "nbest1", "bos")
+_NATS_PER_SYLLABLE = 3.0  # potential that keeps the forward sums near 1 (any value is exact)
+
+
+class Segmentation(NamedTuple):
+    """What the spatial-concept sampler consumes: O_{t,B} and what its columns mean."""
+    words: tuple[tuple[tuple[int, ...], ...], ...]  # per utterance, words as syllable ids
+    vocab: tuple[str, ...]                          # romaji of each column of O
+    O: np.ndarray                                   # [N, V] int32 bag-of-words counts
+
+
+class Candidates(NamedTuple):
+    """An utterance's candidate words (lattice paths, grouped by end node) and the end of the
+    utterance as one pseudo-word per final node, from it to the extra node ``F`` = n_nodes."""
+    start: np.ndarray     # [P] node where the word starts
+    end: np.ndarray       # [P] node where it ends (sorted; the EOS pseudo-words end at F)
+    ac: np.ndarray        # [P] summed arc log-scores (the final weight for EOS)
+    wtype: np.ndarray     # [P] word type id (W for EOS)
+    offsets: np.ndarray   # [F + 2] words ending at node n are offsets[n]:offsets[n+1]
+    viterbi: np.ndarray   # [F] best log-score from the start (for the potential)
+    depth: np.ndarray     # [F] syllables on that best path
+    types: np.ndarray     # [Q + 1] the distinct word types among the paths (sorted), then W:
+                          # as a context BOS, as a dish EOS
+    inverse: np.ndarray   # [P] index of each word's type in ``types`` (Q for EOS)
+    cells: np.ndarray     # [Z] spelling-model cells the types use (plus the padding cell)
+    spelling: np.ndarray  # [Q, max_word + 1] each type's cells, as indices into ``cells``
+    by_type: np.ndarray   # [P] word indices sorted by ``inverse``
+    type_offsets: np.ndarray  # [Q + 2] words of local type q are by_type[type_offsets[q]:…[q+1]]
+    end_code: np.ndarray  # [P] sorted end * (Q + 1) + inverse of the real words
+    end_order: np.ndarray  # [P] the word of each ``end_code``
+
+
+def _enumerate(lat: Lattice, max_word: int, beam: float):
+    """All paths of 1..max_word arcs: (start, end, ac, syllables [P, max_word] -1 padded)."""
+    order = np.argsort(lat.src, kind="stable")
+    src, dst, lab, sc = lat.src[order], lat.dst[order], lat.label[order], lat.score[order].astype(float)
+    outdeg = np.bincount(src, minlength=lat.n_nodes)
+    first = np.concatenate([[0], np.cumsum(outdeg)[:-1]])
+    start, end, ac = src.copy(), dst.copy(), sc.copy()
+    syl = np.full((src.size, max_word), -1, np.int64)
+    syl[:, 0] = lab
+    levels = [(start, end, ac, syl)]
+    for k in range(1, max_word):
+        n = outdeg[end]
+        if n.sum() == 0:
+            break
+        rep = np.repeat(np.arange(end.size), n)
+        arc = first[end[rep]] + np.arange(rep.size) - np.repeat(np.cumsum(n) - n, n)
+        start, end, ac = start[rep], dst[arc], ac[rep] + sc[arc]
+        syl = syl[rep].copy()
+        syl[:, k] = lab[arc]
+        best = np.full(lat.n_nodes, -np.inf)
+        np.maximum.at(best, start, ac)
+        keep = ac >= best[start] - beam
+        start, end, ac, syl = start[keep], end[keep], ac[keep], syl[keep]
+        levels.append((start, end, ac, syl))
+    return [np.concatenate(x) for x in zip(*levels)]
+
+
+def _viterbi(lat: Lattice):
+    best = np.full(lat.n_nodes, -np.inf)
+    best[0] = 0.0
+    depth = np.zeros(lat.n_nodes)
+    for k in np.argsort(lat.src, kind="stable"):
+        v = best[lat.src[k]] + lat.score[k]
+        if v > best[lat.dst[k]]:
+            best[lat.dst[k]], depth[lat.dst[k]] = v, depth[lat.src[k]] + 1
+    return best, depth
+
+
+def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0):
+    """Every utterance's ``Candidates`` and the shared table of word types [W, max_word]."""
+    paths = [_enumerate(l, max_word, beam) for l in lattices]
+    rows = np.concatenate([p[3] for p in paths]) if paths else np.zeros((0, max_word), np.int64)
+    # a word of <= 8 syllables (ids < 116) packs into one int64, so unique() is a 1-D sort
+    code = ((rows + 1) * (S + 2) ** np.arange(max_word)).sum(1)
+    _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+    types = rows[first]
+    n_types = types.shape[0]
+    pairs = spelling_pairs(types)
+    out, offset = [], 0
+    for lat, (start, end, ac, syl) in zip(lattices, paths):
+        wt = inverse[offset:offset + start.size]
+        offset += start.size
+        n = lat.n_nodes
+        fin = np.flatnonzero(np.isfinite(lat.final))
+        o = np.argsort(end, kind="stable")
+        utypes, uinv = np.unique(wt, return_inverse=True)
+        q = utypes.size
+        start = np.concatenate([start[o], fin])
+        end = np.concatenate([end[o], np.full(fin.size, n)])
+        ac = np.concatenate([ac[o], lat.final[fin].astype(float)])
+        wtype = np.concatenate([wt[o], np.full(fin.size, n_types)])
+        local = np.concatenate([uinv.reshape(-1)[o], np.full(fin.size, q)])
+        v, d = _viterbi(lat)
+        cells, spelling = np.unique(pairs[utypes], return_inverse=True)
+        by_type = np.argsort(local, kind="stable")
+        real = start.size - fin.size
+        code = end[:real] * (q + 1) + local[:real]
+        end_order = np.argsort(code, kind="stable")
+        out.append(Candidates(start, end, ac, wtype,
+                              np.concatenate([[0], np.cumsum(np.bincount(end, minlength=n + 1))]),
+                              v, d, np.append(utypes, n_types), local, cells, spelling.reshape(q, max_word + 1), by_type,
+                              np.concatenate([[0], np.cumsum(np.bincount(local, minlength=q + 1))]),
+                              code[end_order], end_order))
+    return out, types
+
+
+def _seen_pairs(model: WordModel, cand: Candidates):
+    """The word bigrams of ``cand`` the model has seen, as word pairs (j, k) with end_j = start_k
+    (j = -1: BOS) and their own part of p(k | j), (c - d t) / (theta + C)."""
+    q = cand.types.size - 1
+    ctx = cand.types
+    busy = np.flatnonzero(model.word2.c_total[ctx] > 0)
+    v_loc, dish, delta = [], [], []
+    for v in busy.tolist():
+        ws, ds = model.word2.seen(int(ctx[v]))
+        v_loc += [v] * len(ws)
+        dish += ws
+        delta += ds
+    none = np.zeros(0, np.int64)
+    if not dish:
+        return none, none, np.zeros(0)
+    dish = np.asarray(dish)
+    pos = np.searchsorted(cand.types, dish)  # EOS = W sorts last, at q
+    w_loc = np.where(cand.types[pos] == dish, pos, -1)
+    ok = w_loc >= 0
+    v_loc, w_loc, delta = np.asarray(v_loc)[ok], w_loc[ok], np.asarray(delta)[ok]
+    # every word k of type w, then every word j of type v ending where k starts
+    n = cand.type_offsets[w_loc + 1] - cand.type_offsets[w_loc]
+    r = np.repeat(np.arange(w_loc.size), n)
+    k = cand.by_type[np.repeat(cand.type_offsets[w_loc], n) + np.arange(r.size) - np.repeat(np.cumsum(n) - n, n)]
+    code = cand.start[k] * (q + 1) + v_loc[r]
+    lo = np.searchsorted(cand.end_code, code, "left")
+    m = np.searchsorted(cand.end_code, code, "right") - lo
+    bos = (v_loc[r] == q) & (cand.start[k] == 0)
+    m = np.where(v_loc[r] == q, bos.astype(np.int64), m)
+    rr = np.repeat(np.arange(r.size), m)
+    step = np.arange(rr.size) - np.repeat(np.cumsum(m) - m, m)
+    j = np.where(v_loc[r[rr]] == q, -1, cand.end_order[np.minimum(lo[rr] + step, cand.end_order.size - 1)])
+    return j, k[rr], delta[r[rr]]
+
+
+def sample_words(rng, model: WordModel, cand: Candidates, beta: float = 1.0, amw: float = 1.0):
+    """Draw one path and segmentation of an utterance, exactly, given the other utterances.
+
+    Returns the indices into ``cand`` of the words, in order. The weight of a word k after
+    word j is exp(beta·amw·ac_k) p(k | j). Forward filtering over the states (node, last word)
+    factors p(k | j) = lambda_j p1(k) + delta_jk, where delta is non-zero only for bigrams
+    other utterances use: the first term sums at the nodes, A(n) = sum of lambda_j alpha_j over
+    the words ending at n, and the words that start a seen bigram keep their own alpha. One
+    linear solve over [A, alpha_seen] is the exact forward sum; ``phi`` is a node potential that
+    keeps it near 1 and cancels out of every draw.
+    """
+    n = cand.viterbi.size
+    if n == 1:
+        return []
+    q = cand.types.size - 1
+    s, e, t = cand.start, cand.end, cand.inverse
+    phi = beta * amw * cand.viterbi - _NATS_PER_SYLLABLE * cand.depth
+    fin = e == n
+    phi = np.append(phi, np.max(phi[s[fin]] + beta * amw * cand.ac[fin]))
+    p1, lam_ctx, lam = _factors(model, cand)
+    E = np.exp(beta * amw * cand.ac + phi[s] - phi[e])
+    j, k, delta = _seen_pairs(model, cand)
+    seen = np.unique(j[j >= 0])
+    size = n + 1 + seen.size
+    col_j = np.where(j >= 0, n + 1 + np.searchsorted(seen, j), size)  # column ``size``: the constant 1 of BOS
+    row_k = n + 1 + np.searchsorted(seen, k)
+    k_seen = seen[np.minimum(np.searchsorted(seen, k), max(seen.size - 1, 0))] == k if seen.size else k < 0
+    row_s = n + 1 + np.arange(seen.size)
+    rows = np.concatenate([e, e[k], row_k[k_seen], row_s])
+    cols = np.concatenate([s, col_j, col_j[k_seen], s[seen]])
+    vals = np.concatenate([lam * E * p1[t], lam[k] * E[k] * delta, (E[k] * delta)[k_seen], E[seen] * p1[t[seen]]])
+    m = np.bincount(rows * (size + 1) + cols, weights=vals, minlength=size * (size + 1)).reshape(size, size + 1)
+    b = m[:, size].copy()
+    b[0] += lam_ctx[q]
+    x = np.linalg.solve(np.eye(size) - m[:, :size], b)
+    a_j = np.where(j >= 0, x[np.minimum(col_j, size - 1)], 1.0)
+    alpha = E * p1[t] * x[s] + np.bincount(k, weights=E[k] * delta * a_j, minlength=s.size)
+    out = []
+    lo, hi = cand.offsets[n], cand.offsets[n + 1]
+    w = lo + _pick(rng, alpha[lo:hi])
+    while s[w] != 0:
+        lo, hi = cand.offsets[s[w]], cand.offsets[s[w] + 1]
+        weights = alpha[lo:hi] * lam_ctx[t[lo:hi]] * p1[t[w]]
+        mine = (k == w) & (j >= 0)
+        np.add.at(weights, j[mine] - lo, alpha[j[mine]] * delta[mine])
+        w = lo + _pick(rng, weights)
+        out.append(w)
+    out.reverse()
+    return out
+
+
+def best_words(model: WordModel, cand: Candidates, amw: float = 1.0):
+    """The most probable path and segmentation of an utterance given the other utterances
+    (max-product over the same states as ``sample_words``, in log space, node by node)."""
+    n = cand.viterbi.size
+    if n == 1:
+        return []
+    q = cand.types.size - 1
+    s, t = cand.start, cand.inverse
+    p1, lam_ctx, lam = _factors(model, cand)
+    j, k, delta = _seen_pairs(model, cand)
+    lam_j = np.where(j >= 0, lam_ctx[np.where(j >= 0, t[j], q)], lam_ctx[q])
+    log_pair = np.log(lam_j * p1[t[k]] + delta)  # the whole p(k | j) of a seen bigram
+    log_e = amw * cand.ac + np.log(p1[t])
+    score = np.full(s.size, -np.inf)
+    back = np.full(s.size, -1)
+    best = np.full(n + 1, -np.inf)  # max over words j ending at the node of lambda_j alpha_j
+    arg = np.full(n + 1, -1)
+    best[0] = np.log(lam_ctx[q])
+    for node in range(1, n + 1):
+        lo, hi = cand.offsets[node], cand.offsets[node + 1]
+        if lo == hi:
+            continue
+        ks = np.arange(lo, hi)
+        score[ks] = log_e[ks] + best[s[ks]]
+        back[ks] = arg[s[ks]]
+        mine = (k >= lo) & (k < hi)
+        for jj, kk, lp in zip(j[mine], k[mine], log_pair[mine]):
+            v = amw * cand.ac[kk] + lp + (0.0 if jj < 0 else score[jj])
+            if v > score[kk]:
+                score[kk], back[kk] = v, jj
+        m = lo + int(np.argmax(np.log(lam[ks]) + score[ks]))
+        best[node], arg[node] = np.log(lam[m]) + score[m], m
+    out = []
+    w = back[arg[n]]
+    while w >= 0:
+        out.append(int(w))
+        w = back[w]
+    return out[::-1]
+
+
+def _factors(model: WordModel, cand: Candidates):
+    """p1 of the utterance's types and EOS [Q+1], the back-off weights lambda of its contexts
+    (types and BOS) [Q+1], and lambda of each word [P] (1 for EOS, which nothing follows)."""
+    log_p0 = np.empty(cand.types.size)
+    log_p0[:-1] = model.log_cells(cand.cells)[cand.spelling].sum(1) + np.log1p(-EOS_BASE)
+    log_p0[-1] = np.log(EOS_BASE)
+    p1 = model.unigram_prob(cand.types, log_p0)
+    lam_ctx = model.word2.backoff(cand.types)
+    return p1, lam_ctx, np.where(cand.end == cand.viterbi.size, 1.0, lam_ctx[cand.inverse])
+
+
+def _pick(rng, weights) -> int:
+    cum = np.cumsum(np.maximum(weights, 0.0))
+    return min(int(np.searchsorted(cum, rng.random() * cum[-1], side="right")), cum.size - 1)
+
+
+def _rng(key) -> np.random.Generator:
+    return np.random.default_rng(np.asarray(jax.random.bits(key, (4,), jnp.uint32)))
+
+
+def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float = 1.0,
+          max_word: int = 8, beam: float = 6.0, anneal: int | None = None, beta0: float = 0.3,
+          resample: bool = True, decode: bool = True):
+    """latticelm's blocked Gibbs sampler; returns each utterance's words (syllable tuples).
+
+    ``decode``: after the last sweep, each utterance gets its most probable path and
+    segmentation given the others (``best_words``) instead of its last sample.
+    """
+    rng = _rng(key)
+    cands, types = candidates(lattices, max_word, beam)
+    model = WordModel(types)
+    anneal = max(1, iterations // 3) if anneal is None else anneal
+    current: list[list[int]] = [[] for _ in cands]
+    for it in range(iterations):
+        beta = min(1.0, beta0 + (1.0 - beta0) * it / anneal)
+        for u in rng.permutation(len(cands)):
+            c = cands[u]
+            if c.viterbi.size == 1:
+                continue
+            if current[u]:
+                model.remove(rng, c.wtype[current[u]].tolist())
+            current[u] = sample_words(rng, model, c, beta, amw)
+            model.add(rng, c.wtype[current[u]].tolist())
+        if resample:
+            model.resample(rng)
+    for u in range(len(cands)) if decode else ():
+        c = cands[u]
+        if current[u]:
+            model.remove(rng, c.wtype[current[u]].tolist())
+            current[u] = best_words(model, c, amw)
+            model.add(rng, c.wtype[current[u]].tolist())
+    return [tuple(tuple(int(s) for s in types[c.wtype[k]] if s >= 0) for k in cur)
+            for c, cur in zip(cands, current)]
+
+
+def _as_lattice(x) -> Lattice:
+    return x if isinstance(x, Lattice) else chain(list(x))
+
+
+def segment(key, lattices_or_strings, method: str = "lattice", iterations: int = 100,
+            **options) -> Segmentation:
+    """Discover words in utterances (lattices, or syllable strings for ``nbest1`` / ``bos``).
+
+    ``options`` go to ``gibbs`` (``amw``, ``max_word``, ``beam``, ``anneal``, ``beta0``,
+    ``resample``, ``decode``).
+    """
+    if method not in METHODS:
+        raise SpcoaError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", key="method")
+    items = list(lattices_or_strings)
+    if method == "lattice":
+        words = gibbs(key, [_as_lattice(x) for x in items], iterations, **options)
+    else:
+        one_best = [best_path(x) if isinstance(x, Lattice) else list(x) for x in items]
+        if method == "nbest1":
+            words = gibbs(key, [chain(s) for s in one_best], iterations, **options)
+        else:
+            words = [tuple((s,) for s in x) for x in one_best]
+    return bag_of_words(words)
+
+
+def bag_of_words(words) -> Segmentation:
+    """Words per utterance -> ``Segmentation`` (vocabulary in order of first use)."""
+    index: dict[tuple[int, ...], int] = {}
+    for ws in words:
+        for w in ws:
+            index.setdefault(w, len(index))
+    O = np.zeros((len(words), len(index)), np.int32)
+    for t, ws in enumerate(words):
+        for w in ws:
+            O[t, index[w]] += 1
+    return Segmentation(tuple(tuple(ws) for ws in words), tuple(syllables_to_romaji(w) for w in index), O)

@@ -1,0 +1,126 @@
+"""The blocked Gibbs sampler against exact answers: brute-force enumeration of the collapsed
+posterior of (C, i) on a tiny problem, the NIW closed form, degenerate inputs, reproducibility."""
+
+import itertools
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+
+from spcoa_jax.concepts.fit import fit
+from spcoa_jax.concepts.hyper import Hyper, counts, log_joint_collapsed, niw_posterior
+
+TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
+             V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0)
+X = jnp.array([[0.0, 0.1], [0.2, -0.1], [1.2, 1.0], [0.9, 1.3]])
+O = jnp.array([[1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 1.0, 1.0]])
+
+
+def _canonical(labels):
+    first = {}
+    return tuple(first.setdefault(v, len(first)) for v in labels)
+
+
+CHAINS, SWEEPS = 4000, 25  # every fit of the TINY problem below shares this one compile
+
+
+@pytest.fixture(scope="module")
+def tiny_fit():
+    with jax.debug_nans(True):
+        return fit(jax.random.key(0), X, O, TINY, chains=CHAINS, iterations=SWEEPS)
+
+
+def test_chain_matches_enumerated_collapsed_posterior(tiny_fit):
+    N = X.shape[0]
+    states = list(itertools.product(range(2), repeat=N))
+    lj = jax.jit(jax.vmap(jax.vmap(lambda C, i: log_joint_collapsed(X, O, C, i, TINY),
+                                   (None, 0)), (0, None)))(jnp.array(states), jnp.array(states))
+    p = np.exp(np.asarray(lj, np.float64) - np.logaddexp.reduce(np.asarray(lj, np.float64).ravel()))
+    exact = {}
+    for a, C in enumerate(states):
+        for b, i in enumerate(states):
+            key = (_canonical(C), _canonical(i))
+            exact[key] = exact.get(key, 0.0) + p[a, b]
+    chains = CHAINS
+    s = tiny_fit.state
+    seen = {}
+    for C, i in zip(np.asarray(s.C), np.asarray(s.i)):
+        key = (_canonical(C), _canonical(i))
+        seen[key] = seen.get(key, 0) + 1
+    keys = sorted(exact, key=exact.get, reverse=True)
+    expected = np.array([exact[k] for k in keys]) * chains
+    observed = np.array([seen.get(k, 0) for k in keys], float)
+    assert observed.sum() == chains and set(seen) <= set(exact)
+    big = expected >= 5  # chi-square needs expected counts >= 5; pool the rest into one bin
+    obs = np.append(observed[big], observed[~big].sum())
+    exp = np.append(expected[big], expected[~big].sum())
+    assert stats.chisquare(obs, exp).pvalue > 1e-3
+
+
+def test_niw_posterior_matches_closed_form():
+    rng = np.random.default_rng(0)
+    x = rng.normal([3.0, -2.0], 0.5, (7, 2)).astype(np.float32)
+    h = Hyper(L=1, K=2, m0=(1.0, 0.5), kappa0=0.3, V0=((0.2, 0.05), (0.05, 0.1)), nu0=4.0)
+    i = jnp.array([0, 0, 0, 1, 1, 0, 0])
+    c = counts(jnp.asarray(x), jnp.zeros((7, 1)), jnp.zeros(7, int), i, 1, 2)
+    m_n, kappa_n, V_n, nu_n = (np.asarray(v, np.float64) for v in niw_posterior(c, h))
+    m0, V0 = np.array(h.m0), np.array(h.V0)
+    for k in range(2):
+        xs = x[np.asarray(i) == k].astype(np.float64)
+        n, xbar = len(xs), xs.mean(0)
+        S = (xs - xbar).T @ (xs - xbar)
+        np.testing.assert_allclose(kappa_n[k], h.kappa0 + n)
+        np.testing.assert_allclose(nu_n[k], h.nu0 + n)
+        np.testing.assert_allclose(m_n[k], (h.kappa0 * m0 + n * xbar) / (h.kappa0 + n), rtol=1e-5)
+        V = V0 + S + h.kappa0 * n / (h.kappa0 + n) * np.outer(xbar - m0, xbar - m0)
+        np.testing.assert_allclose(V_n[k], V, rtol=1e-4, atol=1e-6)
+
+
+def _no_nan(r):
+    for leaf in jax.tree.leaves((r.state, r.log_joint, r.log_likelihood)):
+        assert np.isfinite(np.asarray(leaf, np.float64)).all()
+
+
+def test_degenerate_inputs_have_no_nan(tiny_fit):
+    _no_nan(tiny_fit)  # TINY: L, K = 2 > N = 1 below
+    with jax.debug_nans(True):
+        # one datum with one word
+        _no_nan(fit(jax.random.key(1), jnp.array([[0.5, -1.0]]), jnp.ones((1, 1)), TINY,
+                    chains=2, iterations=3))
+        # identical positions, an empty bag of words (same shapes as TINY: no new compile)
+        x = jnp.ones((4, 2))
+        o = O.at[1].set(0.0)
+        r = fit(jax.random.key(2), x, o, TINY, chains=CHAINS, iterations=SWEEPS)
+        _no_nan(r)
+        r2 = fit(jax.random.key(2), x, o, TINY, chains=CHAINS, iterations=SWEEPS)
+    assert np.array_equal(np.asarray(r.state.C), np.asarray(r2.state.C))
+    assert np.array_equal(np.asarray(r.state.theta.mu), np.asarray(r2.state.theta.mu))
+
+
+_REPRODUCE = """
+import jax, jax.numpy as jnp, numpy as np
+from spcoa_jax.concepts.fit import fit
+from spcoa_jax.concepts.hyper import Hyper
+r = fit(jax.random.key(3), jnp.ones((3, 2)) * jnp.arange(3)[:, None],
+        jnp.array([[1.0, 0.0], [0.0, 0.0], [0.0, 2.0]]), Hyper(L=3, K=3), chains=4, iterations=3)
+result = repr((jax.device_count(), np.asarray(r.state.C).tolist(), np.asarray(r.state.i).tolist(),
+               np.asarray(r.log_joint).tolist()))
+"""
+
+
+def test_same_seed_same_result_on_one_and_four_devices():
+    # jax is initialised here with one device; four need a fresh interpreter
+    here = {}
+    exec(_REPRODUCE, here)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
+               JAX_PLATFORMS="cpu")
+    four = subprocess.run([sys.executable, "-c", _REPRODUCE + "print(result)"], env=env,
+                          check=True, capture_output=True, text=True).stdout.strip()
+    one, four = eval(here["result"]), eval(four)
+    assert one[0] == 1 and four[0] == 4
+    assert one[1:] == four[1:]

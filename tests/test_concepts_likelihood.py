@@ -1,0 +1,96 @@
+"""p(O_t | x_t, Θ) (eq. 23), the best word, MI word weights and Θ's store against brute force."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+
+from spcoa_jax.concepts.hyper import Hyper, Theta
+from spcoa_jax.concepts import likelihood
+from spcoa_jax.concepts.store import load_theta, save_theta
+from spcoa_jax.concepts.words import mi_word_weights
+from spcoa_jax.errors import SpcoaError
+
+# jitted once here: the eager op-by-op dispatch of these small graphs costs seconds per test
+best_word = jax.jit(likelihood.best_word)
+log_likelihood = jax.jit(likelihood.log_likelihood)
+log_p_O_given_x = jax.jit(likelihood.log_p_O_given_x, static_argnames="conditional")
+mi_word_weights = jax.jit(mi_word_weights, static_argnames="K")
+
+
+def _theta(seed=0, L=3, K=4, V=5):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(K, 2, 2)) * 0.5
+    Sigma = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(2)
+    norm = lambda a: np.log(a / a.sum(-1, keepdims=True))
+    return Theta(log_W=jnp.asarray(norm(rng.random((L, V))), jnp.float32),
+                 mu=jnp.asarray(rng.normal(size=(K, 2)), jnp.float32),
+                 Sigma=jnp.asarray(Sigma, jnp.float32),
+                 log_phi=jnp.asarray(norm(rng.random((L, K))), jnp.float32),
+                 log_pi=jnp.asarray(norm(rng.random(L)), jnp.float32))
+
+
+def _brute(theta, O_t, x):
+    t = jax.tree.map(lambda a: np.asarray(a, np.float64), theta)
+    total = 0.0
+    for l in range(t.log_W.shape[0]):
+        pos = sum(np.exp(t.log_phi[l, k]) * stats.multivariate_normal(t.mu[k], t.Sigma[k]).pdf(x)
+                  for k in range(t.mu.shape[0]))
+        total += np.exp(O_t @ t.log_W[l]) * pos * np.exp(t.log_pi[l])
+    return np.log(total)
+
+
+def test_eq23_matches_brute_force():
+    theta = _theta()
+    O_t = jnp.array([1.0, 0.0, 2.0, 0.0, 1.0])
+    xy = jnp.array([[0.0, 0.0], [1.0, -0.5], [-2.0, 1.5]])
+    got = np.asarray(log_p_O_given_x(theta, O_t, xy))
+    np.testing.assert_allclose(got, [_brute(theta, np.asarray(O_t), np.asarray(p)) for p in xy],
+                               rtol=1e-4)
+    far = log_p_O_given_x(theta, O_t, jnp.array([[1e3, 1e3]]))
+    assert np.isfinite(np.asarray(far)).all()
+    cond = log_p_O_given_x(theta, jnp.zeros(5), xy, conditional=True)
+    np.testing.assert_allclose(np.asarray(cond), 0.0, atol=1e-5)  # an empty bag is certain
+
+
+def test_best_word_and_data_likelihood():
+    theta = _theta(1)
+    xy = jnp.array([[0.3, 0.2], [-1.0, 1.0]])
+    t = jax.tree.map(lambda a: np.asarray(a, np.float64), theta)
+    for m, p in enumerate(np.asarray(xy)):
+        post = np.array([np.exp(t.log_pi[l]) * sum(
+            np.exp(t.log_phi[l, k]) * stats.multivariate_normal(t.mu[k], t.Sigma[k]).pdf(p)
+            for k in range(4)) for l in range(3)])
+        assert int(best_word(theta, xy)[m]) == int(np.argmax(post @ np.exp(t.log_W)))
+    O = jnp.array([[1.0, 0, 0, 0, 1], [0, 2.0, 0, 0, 0]])
+    np.testing.assert_allclose(float(log_likelihood(theta, xy, O)),
+                               sum(_brute(theta, np.asarray(o), np.asarray(p))
+                                   for o, p in zip(O, xy)), rtol=1e-4)
+
+
+def test_mi_word_weights():
+    i = jnp.array([0, 0, 1, 1, 2, 2])
+    O = jnp.array([[1, 1, 0, 0], [1, 1, 0, 0], [0, 1, 1, 0], [0, 1, 1, 0], [0, 1, 1, 0],
+                   [0, 1, 1, 0]], jnp.float32)
+    w = np.asarray(mi_word_weights(O, i, K=3))
+    # word 0 at one cluster; word 1 spread like the data; word 2 over two of three; word 3 unheard
+    np.testing.assert_allclose(w, [1.0, 0.0, 1 - np.log(2) / np.log(3), 1.0], atol=1e-5)
+
+
+def test_store_round_trip_and_errors(tmp_path):
+    theta, h = _theta(), Hyper(L=3, K=4)
+    save_theta(tmp_path, theta, ["a", "b", "c", "d", "e"], h)
+    back, vocab, h2, _ = load_theta(tmp_path)
+    assert vocab == ("a", "b", "c", "d", "e") and h2 == h
+    for a, b in zip(theta, back):
+        np.testing.assert_array_equal(np.asarray(a), b)
+    assert not list(tmp_path.glob("*.tmp"))
+    meta = json.loads((tmp_path / "theta.json").read_text())
+    (tmp_path / "theta.json").write_text(json.dumps({**meta, "vocab": ["a"]}))
+    with pytest.raises(SpcoaError, match="theta.json"):
+        load_theta(tmp_path)
+    with pytest.raises(SpcoaError, match="theta"):
+        load_theta(tmp_path / "missing")

@@ -1,0 +1,101 @@
+"""Statistical tests of the kernels' samplers against scipy's exact distributions (fixed keys)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+
+from kernels import samplers
+
+N = 20_000
+P_MIN = 1e-3  # fixed keys: deterministic; a correct sampler fails this at rate 1e-3 per key
+
+log_gamma = jax.jit(samplers.log_gamma)
+log_dirichlet = jax.jit(samplers.log_dirichlet)
+
+
+@pytest.mark.parametrize("a", [0.01, 0.1, 0.5, 1.0, 3.7, 1000.0])
+def test_log_gamma_matches_gamma_cdf(a):
+    logg = np.asarray(log_gamma(jax.random.key(1), jnp.full((N,), a)), np.float64)
+    assert np.isfinite(logg).all()
+    u = stats.gamma.cdf(np.exp(logg), a)
+    assert stats.kstest(u, "uniform").pvalue > P_MIN
+
+
+def test_gamma_mixed_shapes_in_one_call():
+    a = jnp.tile(jnp.array([0.03, 0.5, 2.0, 50.0]), N // 4)
+    g = np.asarray(log_gamma(jax.random.key(2), a), np.float64).reshape(-1, 4)
+    for j, aj in enumerate([0.03, 0.5, 2.0, 50.0]):
+        assert stats.kstest(stats.gamma.cdf(np.exp(g[:, j]), aj), "uniform").pvalue > P_MIN
+
+
+def test_dirichlet_moments():
+    alpha = jnp.array([0.03, 0.5, 1.0, 4.0, 20.0])
+    # float64 from log space: Beta(0.03, ·) puts ~7 % of its mass below float32's tiny
+    p = np.exp(np.asarray(log_dirichlet(jax.random.key(3), jnp.tile(alpha, (N, 1))), np.float64))
+    np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-5)
+    a = np.asarray(alpha, np.float64)
+    mean = a / a.sum()
+    var = mean * (1 - mean) / (a.sum() + 1)
+    # standard error of a sample mean; 5 s.e. is a tolerance that a correct sampler never misses
+    assert np.all(np.abs(p.mean(0) - mean) < 5 * np.sqrt(var / N))
+    # Beta marginals: p_j ~ Beta(a_j, sum - a_j)
+    for j in range(len(a)):
+        assert stats.kstest(p[:, j], stats.beta(a[j], a.sum() - a[j]).cdf).pvalue > P_MIN
+
+
+def test_log_dirichlet_tiny_concentration_stays_finite():
+    lp = log_dirichlet(jax.random.key(4), jnp.full((100, 50), 0.01))
+    assert np.isfinite(np.asarray(lp)).all()
+    np.testing.assert_allclose(np.exp(jax.scipy.special.logsumexp(lp, axis=1)), 1.0, atol=1e-5)
+
+
+def test_categorical_matches_probabilities_and_skips_zero_weights():
+    p = np.array([0.0, 0.1, 0.0, 0.25, 0.6, 0.05, 0.0])
+    logits = jnp.log(jnp.asarray(p, jnp.float32))
+    draws = np.asarray(samplers.categorical(jax.random.key(5), jnp.tile(logits, (N, 1))))
+    counts = np.bincount(draws, minlength=len(p))
+    assert counts[p == 0].sum() == 0
+    assert stats.chisquare(counts[p > 0], N * p[p > 0]).pvalue > P_MIN
+
+
+def test_categorical_extreme_logits():
+    logits = jnp.array([[-1e30, 0.0, -1e30], [-200.0, -100.0, -1e4]])
+    d = samplers.categorical(jax.random.key(6), logits)
+    assert d.tolist() == [1, 1]
+
+
+def test_inverse_wishart_marginal_and_mean():
+    nu, Psi = 7.0, np.array([[2.0, 0.6], [0.6, 1.0]])
+    S = np.asarray(jax.jit(samplers.inverse_wishart)(jax.random.key(7), jnp.full((N,), nu),
+                                            jnp.tile(jnp.asarray(Psi, jnp.float32), (N, 1, 1))),
+                   np.float64)
+    np.testing.assert_allclose(S, np.swapaxes(S, 1, 2), atol=1e-5)
+    assert np.all(np.linalg.eigvalsh(S) > 0)
+    # Σ_jj ~ InvGamma((nu - d + 1)/2, Psi_jj / 2)
+    for j in range(2):
+        ig = stats.invgamma((nu - 1) / 2, scale=Psi[j, j] / 2)
+        assert stats.kstest(S[:, j, j], ig.cdf).pvalue > P_MIN
+    # E[Σ] = Psi / (nu - d - 1); compare the off-diagonal against its standard error
+    off = S[:, 0, 1]
+    assert abs(off.mean() - Psi[0, 1] / (nu - 3)) < 5 * off.std() / np.sqrt(N)
+
+
+def test_inverse_wishart_precision_factor_consistent():
+    nu = jnp.array([3.0, 40.0])
+    Psi = jnp.array([[[0.1, 0.0], [0.0, 0.1]], [[3.0, -1.0], [-1.0, 2.0]]])
+    key = jax.random.key(8)
+    M = jax.jit(samplers.inverse_wishart_precision_factor)(key, nu, Psi)
+    S = jax.jit(samplers.inverse_wishart)(key, nu, Psi)
+    np.testing.assert_allclose(np.linalg.inv(np.asarray(S)), np.asarray(M @ jnp.swapaxes(M, 1, 2)),
+                               rtol=1e-4)
+
+
+def test_uniforms_and_normals_match_their_cdfs():
+    u = np.asarray(jax.jit(samplers.uniforms, static_argnums=1)(jax.random.key(9), (N,)), np.float64)
+    assert u.min() > 0 and u.max() < 1
+    assert stats.kstest(u, "uniform").pvalue > P_MIN
+    z = np.asarray(jax.jit(samplers.normals, static_argnums=1)(jax.random.key(10), (N,)), np.float64)
+    assert np.isfinite(z).all()
+    assert stats.kstest(z, "norm").pvalue > P_MIN
