@@ -5,6 +5,7 @@ gaps between sparse known positions (first-order model, looser)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import jax
@@ -146,7 +147,7 @@ def test_gap_fit_recovers_alpha_from_sparse_known_positions(room):
 
 def test_command_prints_the_fitted_values(room, monkeypatch, capsys):
     monkeypatch.setattr("spcoa_jax.world.scenario.make_trial", lambda *a, **k: room)
-    parser = __import__("argparse").ArgumentParser()
+    parser = argparse.ArgumentParser()
     calibrate.add_arguments(parser)
     args = parser.parse_args(["--world", "room", "--steps", "200", "--scans", "100",
                               "--fov-deg", "100", "--json"])

@@ -82,13 +82,13 @@ def test_extra_loglik_hook_pulls_particles(world, stream, model):
     heard = jnp.zeros(steps, bool).at[5].set(True)
     data = (heard, stream.x_true[:, :2])
 
-    def extra(d, x):
+    def extra(sigma, d, x):
         heard_t, where = d
-        return jnp.where(heard_t, -0.5 * jnp.sum((x[:, :2] - where) ** 2, -1) / 0.05 ** 2, 0.0)
+        return jnp.where(heard_t, -0.5 * jnp.sum((x[:, :2] - where) ** 2, -1) / sigma ** 2, 0.0)
 
     start = particles_uniform(jax.random.key(5), world, 2000)
     _, plain = mcl(jax.random.key(2), start, stream.u, blind, model, NOISE)
-    _, aided = mcl(jax.random.key(2), start, stream.u, blind, model, NOISE, extra=extra, extra_data=data)
+    _, aided = mcl(jax.random.key(2), start, stream.u, blind, model, NOISE, extra=extra, extra_params=jnp.float32(0.05), extra_data=data)
     e_plain = np.asarray(localization_error(plain.mean, stream.x_true))
     e_aided = np.asarray(localization_error(aided.mean, stream.x_true))
     assert e_aided[5] < 0.1 and e_plain[5] > 0.3

@@ -41,13 +41,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from kernels.distance import edt
-from kernels.raycast import pad_table
-from spcoa_jax.localize.motion import (OdometryNoise, _noise_std, compose, make_noise,
+from spcoa_jax.localize.motion import (OdometryNoise, compose, make_noise, noise_std,
                                        odometry_increments, wrap_angle)
-from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, likelihood_field,
-                                       likelihood_field_params)
-from spcoa_jax.world.grid import OccupancyGrid, occupied_mask
+from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, boundary_distance,
+                                       likelihood_field, likelihood_field_params)
+from spcoa_jax.world.grid import OccupancyGrid
 
 SUPERSAMPLE = 2
 """Fine cells per map cell of the distance field (as :func:`likelihood_field`'s default)."""
@@ -94,16 +92,6 @@ def _from_fit(fit: SensorFit, sensor: RangeSensor):
     geometry = RangeSensor(fit.centre + fit.fov * unit, sensor.max_range,
                            sensor.offset.at[0].set(fit.offset_x))
     return params, geometry
-
-
-def boundary_distance(grid: OccupancyGrid, supersample: int = SUPERSAMPLE,
-                      max_dist: float = MAX_DIST) -> jnp.ndarray:
-    """The likelihood field's distance table [H·s+2, W·s+2] (m, padded with the off-map value):
-    distance from each fine cell centre to the nearest obstacle boundary, from either side."""
-    occupied = jnp.repeat(jnp.repeat(occupied_mask(grid), supersample, 0), supersample, 1)
-    to_boundary = jnp.where(occupied, edt(~occupied), edt(occupied))
-    distance = jnp.minimum(to_boundary * (grid.resolution / supersample), max_dist)
-    return pad_table(distance, max_dist)
 
 
 def _bilinear(table: jnp.ndarray, col: jnp.ndarray, row: jnp.ndarray) -> jnp.ndarray:
@@ -241,7 +229,7 @@ def increment_log_likelihood(x_old: jnp.ndarray, u: jnp.ndarray, x_new: jnp.ndar
     known = jax.vmap(lambda a, b: odometry_increments(jnp.stack([a, b]), min_trans)[0])(x_old, x_new)
     r = u - known
     r = r.at[:, 0].set(wrap_angle(r[:, 0])).at[:, 2].set(wrap_angle(r[:, 2]))
-    return jnp.sum(jax.scipy.stats.norm.logpdf(r, scale=_noise_std(known, noise)), axis=-1)
+    return jnp.sum(jax.scipy.stats.norm.logpdf(r, scale=noise_std(known, noise)), axis=-1)
 
 
 @partial(jax.jit, static_argnames=("steps", "min_trans"))
@@ -292,7 +280,7 @@ def _drift_terms(u: jnp.ndarray, x: jnp.ndarray, x0: jnp.ndarray, known: jnp.nda
 
 def segment_log_likelihood(u, outer, gap, residual, noise: OdometryNoise) -> jnp.ndarray:
     """log N(residual_k; 0, Σ_k(α)) [K-1] of each gap's drift (see the module docstring)."""
-    var = _noise_std(u, noise) ** 2
+    var = noise_std(u, noise) ** 2
     per_step = jnp.einsum("tc,tcij->tij", var, outer)
     cov = jax.ops.segment_sum(per_step, gap, num_segments=residual.shape[0] + 1)[:-1]
     cov = cov + POSITION_JITTER * jnp.eye(2)

@@ -10,8 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.localize.problem import Problem, data_problem, stack, world_problem
+from spcoa_jax.localize.problem import Problem, arrays_only, data_problem, stack, world_problem
 from spcoa_jax.localize.sensor import likelihood_field
 from spcoa_jax.metrics import ear, localization_error
 
@@ -27,19 +28,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lag", type=int, default=100, help="fixed-lag smoother lag (default 100)")
     parser.add_argument("--resampler", default="systematic",
                         choices=["systematic", "stratified", "multinomial", "residual"])
+    parser.add_argument("--concepts", help="a folder saved by 'spcoa learn --out': localize with "
+                        "the learned concepts, hearing the held-out place-name utterance at "
+                        "each teaching step (the paper's Algorithm 2)")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
 @partial(jax.jit, static_argnames=("num_particles", "config", "global_start"))
-def localize(key, problem: Problem, num_particles: int, config: MCLConfig, global_start: bool):
-    """One MCL run of ``problem`` → (filtered errors [T], smoothed errors [T])."""
+def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None, *,
+             num_particles: int, config: MCLConfig, global_start: bool):
+    """One MCL run of ``problem`` → (filtered errors [T], smoothed errors [T]); with learned
+    concepts ``theta`` and the utterances ``spoken``, concept-aided MCL."""
     k_init, k_run = jax.random.split(key)
     if global_start:
         start = particles_uniform(k_init, problem.grid, num_particles)
     else:
         start = particles_at(problem.stream.x0, num_particles)
     model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
-    _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise, config)
+    extra = None if theta is None else concept_log_likelihood
+    _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise, config,
+                   extra=extra, extra_params=theta, extra_data=spoken)
     x_true = problem.stream.x_true
     return localization_error(trace.mean, x_true), localization_error(trace.smoothed, x_true)
 
@@ -66,16 +74,36 @@ def main(args: argparse.Namespace) -> int:
     config = MCLConfig(resampler=args.resampler, lag=args.lag)
     run = partial(localize, num_particles=args.particles, config=config,
                   global_start=args.global_start)
+    theta, vocab, word_weights = None, (), None
+    if args.concepts:
+        from spcoa_jax.concepts.store import load_theta
+
+        theta, vocab, _, meta = load_theta(args.concepts)
+        word_weights = meta.get("word_weights")
+
+    def spoken_in(problem, steps):
+        if theta is None:
+            return None
+        return utterances(steps, problem.teach_steps, problem.test_sentences, vocab, word_weights)
+
     if args.world:
         problems = stack([world_problem(args.world, seed) for seed in range(args.seeds)])
-        err, err_s = jax.vmap(run)(keys, problems)
+        steps = problems.valid.shape[1]
+        spoken = None
+        if theta is not None:
+            per_trial = [utterances(steps, t, s, vocab, word_weights)
+                         for t, s in zip(problems.teach_steps, problems.test_sentences)]
+            spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *per_trial)
+        err, err_s = jax.vmap(run, in_axes=(0, 0, None, 0))(keys, arrays_only(problems), theta, spoken)
         valid, teach = problems.valid, problems.teach_steps
     else:
         problem = data_problem(args.data)
-        err, err_s = jax.vmap(run, in_axes=(0, None))(keys, problem)
+        spoken = spoken_in(problem, problem.valid.shape[0])
+        err, err_s = jax.vmap(run, in_axes=(0, None, None, None))(keys, arrays_only(problem), theta, spoken)
         valid = np.broadcast_to(problem.valid, (args.seeds, problem.valid.shape[0]))
         teach = np.broadcast_to(problem.teach_steps, (args.seeds, problem.teach_steps.shape[0]))
     result = {"source": args.world or str(args.data), "global": args.global_start,
-              "particles": args.particles, "lag": args.lag, **summarize(err, err_s, valid, teach)}
+              "particles": args.particles, "lag": args.lag, "concepts": args.concepts,
+              **summarize(err, err_s, valid, teach)}
     print(json.dumps(result))
     return 0

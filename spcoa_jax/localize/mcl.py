@@ -21,8 +21,11 @@ from spcoa_jax.localize.motion import OdometryNoise, sample_motion
 from spcoa_jax.localize.pose import weighted_pose_mean
 from spcoa_jax.world.grid import OccupancyGrid, sample_free_poses
 
-ExtraLogLik = Callable[[Any, jnp.ndarray], jnp.ndarray]
-"""``extra(data_t, x [M, 3]) -> [M]``: an extra log-likelihood term for step t."""
+ExtraLogLik = Callable[[Any, Any, jnp.ndarray], jnp.ndarray]
+"""``extra(params, data_t, x [M, 3]) -> [M]``: an extra log-likelihood term for step t.
+
+It must be a module-level function (it selects compiled code); ``params`` (e.g. Θ) and the
+per-step ``data_t`` are arrays, so new values reuse the compiled scan."""
 
 
 class Particles(NamedTuple):
@@ -67,13 +70,14 @@ def particles_uniform(key, grid: OccupancyGrid, num_particles: int) -> Particles
     return Particles(x, jnp.full(num_particles, -jnp.log(num_particles), jnp.float32))
 
 
-def _no_extra(data_t, x):
-    del data_t
+def _no_extra(params, data_t, x):
+    del params, data_t
     return jnp.zeros(x.shape[0], jnp.float32)
 
 
 def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model, noise: OdometryNoise,
-        config: MCLConfig = MCLConfig(), extra: ExtraLogLik | None = None, extra_data=None):
+        config: MCLConfig = MCLConfig(), extra: ExtraLogLik | None = None, extra_params=None,
+        extra_data=None):
     """Run MCL over a stream.
 
     Args:
@@ -84,17 +88,18 @@ def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model,
         (``LikelihoodField`` or ``BeamModel``).
       noise: odometry noise α1..α4.
       config: resampler, ESS threshold, smoothing lag (static).
-      extra: optional ``extra(data_t, x) -> [M]`` log-likelihood added at every step, with
-        ``extra_data`` a PyTree whose leaves have leading axis T (``data_t`` is its slice t).
+      extra: optional ``extra(params, data_t, x) -> [M]`` log-likelihood added at every step,
+        with ``extra_params`` any PyTree and ``extra_data`` a PyTree whose leaves have leading
+        axis T (``data_t`` is its slice t).
     Returns:
       (final Particles, MCLTrace).
     """
-    return _mcl(key, particles, u, z, sensor_model, noise, extra_data, config,
+    return _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, config,
                 _no_extra if extra is None else extra)
 
 
-@partial(jax.jit, static_argnums=(7, 8))
-def _mcl(key, particles, u, z, sensor_model, noise, extra_data, config, extra):
+@partial(jax.jit, static_argnums=(8, 9))
+def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, config, extra):
     steps, num = u.shape[0], particles.x.shape[0]
     smoothing = config.lag > 0
     keys = jax.random.split(key, steps)
@@ -104,7 +109,7 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_data, config, extra):
         key_t, u_t, z_t, data_t = inputs
         k_motion, k_resample = jax.random.split(key_t)
         x = sample_motion(k_motion, parts.x, u_t, noise)
-        log_w = parts.log_w + sensor_model.log_likelihood(z_t, x) + extra(data_t, x)
+        log_w = parts.log_w + sensor_model.log_likelihood(z_t, x) + extra(extra_params, data_t, x)
         log_evidence = jax.scipy.special.logsumexp(log_w)
         # A step where every particle is impossible keeps the old weights instead of NaN.
         log_w = jnp.where(jnp.isfinite(log_evidence), log_w - log_evidence, parts.log_w)

@@ -90,7 +90,7 @@ def compose(x: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
     ], axis=-1)
 
 
-def _noise_std(u: jnp.ndarray, noise: OdometryNoise) -> jnp.ndarray:
+def noise_std(u: jnp.ndarray, noise: OdometryNoise) -> jnp.ndarray:
     """Standard deviations [..., 3] of the three increments' noise for control u [..., 3]."""
     a1, a2, a3, a4 = noise.alpha
 
@@ -105,7 +105,7 @@ def _noise_std(u: jnp.ndarray, noise: OdometryNoise) -> jnp.ndarray:
 
 def _perturb(key: jax.Array, u: jnp.ndarray, noise: OdometryNoise, shape: tuple[int, ...]) -> jnp.ndarray:
     """Noisy increments û = u + ε, ε ~ N(0, var(u)) (table 5.6, lines 5-7), of the given shape."""
-    return u + _noise_std(u, noise) * jax.random.normal(key, shape, u.dtype)
+    return u + noise_std(u, noise) * jax.random.normal(key, shape, u.dtype)
 
 
 def sample_motion(key: jax.Array, x: jnp.ndarray, u: jnp.ndarray, noise: OdometryNoise) -> jnp.ndarray:
@@ -139,7 +139,7 @@ def motion_log_density(x_new: jnp.ndarray, x_old: jnp.ndarray, u: jnp.ndarray,
     terms of order exp(-π²/2σ²), negligible for σ < 1 rad).
     """
     u = jnp.asarray(u, x_new.dtype)
-    std = _noise_std(u, noise)
+    std = noise_std(u, noise)
     hyp = _increments(x_old, x_new)
     shift = jnp.asarray([jnp.pi, 0.0, -jnp.pi], x_new.dtype)
     flip = jnp.asarray([1.0, -1.0, 1.0], x_new.dtype)

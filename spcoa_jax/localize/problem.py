@@ -18,10 +18,14 @@ from spcoa_jax.localize.sensor import LikelihoodFieldParams, RangeSensor, likeli
 from spcoa_jax.world.grid import OccupancyGrid
 from spcoa_jax.world.stream import Stream
 
-# Fitted to SIGVerseV2's own stream by ``spcoa calibrate --data`` (see localize/calibrate.py):
-# the dataset's sensor geometry is undocumented, so these are its measured parameters.
-SIGVERSE_LF = dict(z_hit=0.6, z_rand=0.4, z_max=0.05, sigma_hit=0.1)
-SIGVERSE_NOISE = (0.05, 0.02, 0.05, 0.02)
+# Fitted to SIGVerseV2's own stream by ``spcoa calibrate --data`` (localize/calibrate.py: the
+# 90 teaching scans, whose poses are exact, and the odometry over the gaps between them): the
+# dataset's sensor geometry is undocumented, so these are its measured parameters. α1 and α4
+# are not identifiable from the gaps (standard error above the value); they are set at the
+# level of the others.
+SIGVERSE_LF = dict(z_hit=0.524, z_rand=0.238, z_max=0.239, sigma_hit=0.041)
+SIGVERSE_FOV_DEG, SIGVERSE_CENTRE_DEG, SIGVERSE_OFFSET_M = 51.46, 2.39, 0.013
+SIGVERSE_NOISE = (0.003, 0.055, 0.0035, 0.001)
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
@@ -33,7 +37,9 @@ BUILTIN_BEAM_STRIDE = 4
 
 class Problem(NamedTuple):
     """stream: the run; teach_steps [N]: stream steps of the teaching utterances;
-    valid [T]: steps that are real (False on padding added by :func:`stack`)."""
+    valid [T]: steps that are real (False on padding added by :func:`stack`);
+    test_sentences: the held-out utterance (hiragana) spoken at each teaching step when
+    localizing with learned concepts ("ここ わ ** だ よ", never used in learning)."""
 
     grid: OccupancyGrid
     sensor: RangeSensor
@@ -42,32 +48,52 @@ class Problem(NamedTuple):
     stream: Stream
     teach_steps: np.ndarray
     valid: np.ndarray
+    test_sentences: tuple[str, ...]
 
 
 def world_problem(world: str, seed: int, beam_stride: int = BUILTIN_BEAM_STRIDE) -> Problem:
     """Trial ``seed`` of a built-in world (generated; its true poses are exact), weighting
     every ``beam_stride``-th beam."""
+    from spcoa_jax.world.layouts import held_out_sentence
     from spcoa_jax.world.scenario import make_trial
 
     trial = make_trial(world, seed)
     sensor = trial.sensor._replace(angles=trial.sensor.angles[::beam_stride])
     stream = trial.stream._replace(z=trial.stream.z[:, ::beam_stride])
+    spoken = tuple(held_out_sentence(trial.world.names_kana[n]) for n in trial.teach_name)
     return Problem(trial.grid, sensor, likelihood_field_params(**BUILTIN_LF),
                    trial.odometry_noise, stream, trial.teach_steps,
-                   np.ones(trial.stream.u.shape[0], bool))
+                   np.ones(trial.stream.u.shape[0], bool), spoken)
 
 
 def data_problem(path: str | Path) -> Problem:
     """The stream of a SpCoDataset folder (SIGVerseV2's; true poses exact at teaching steps)."""
-    from spcoa_jax.world.spcodataset import load_spcodataset
     from spcoa_jax.errors import SpcoaError
+    from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
+    from spcoa_jax.world.layouts import held_out_sentence
+    from spcoa_jax.world.spcodataset import load_spcodataset
 
     data = load_spcodataset(path)
     if data.stream is None:
         raise SpcoaError("the dataset has no stream_data/ to localize on", path=path)
-    return Problem(data.grid, data.sensor, likelihood_field_params(**SIGVERSE_LF),
+    names = [data.place_names[label][0] for label in np.asarray(data.labels)]
+    spoken = tuple(held_out_sentence(syllables_to_kana(romaji_to_syllables(n))) for n in names)
+    return Problem(data.grid, sigverse_fitted_sensor(data.sensor), likelihood_field_params(**SIGVERSE_LF),
                    make_noise(*SIGVERSE_NOISE), data.stream, np.asarray(data.teach_steps),
-                   np.ones(data.stream.u.shape[0], bool))
+                   np.ones(data.stream.u.shape[0], bool), spoken)
+
+
+def sigverse_fitted_sensor(sensor: RangeSensor) -> RangeSensor:
+    """The dataset's beam order (beam 0 on the left) with the calibrated fan and offset."""
+    half = np.deg2rad(SIGVERSE_FOV_DEG) / 2
+    angles = np.deg2rad(SIGVERSE_CENTRE_DEG) + np.linspace(half, -half, sensor.angles.shape[0])
+    return sensor._replace(angles=jnp.asarray(angles, jnp.float32),
+                           offset=jnp.asarray([SIGVERSE_OFFSET_M, 0.0], jnp.float32))
+
+
+def arrays_only(problem: Problem) -> Problem:
+    """The problem without its host-side text, ready to pass to jitted code."""
+    return problem._replace(test_sentences=None)
 
 
 def pad(problem: Problem, steps: int) -> Problem:
@@ -91,6 +117,7 @@ def stack(problems: list[Problem]) -> Problem:
     teach = [p.teach_steps for p in padded]
     if len({t.shape for t in teach}) != 1:
         raise ValueError("trials must have the same number of teaching events to be stacked")
-    arrays = [p._replace(teach_steps=None, valid=None) for p in padded]
+    arrays = [p._replace(teach_steps=None, valid=None, test_sentences=None) for p in padded]
     batched = jax.tree.map(lambda *xs: jnp.stack(xs), *arrays)
-    return batched._replace(teach_steps=np.stack(teach), valid=np.stack([p.valid for p in padded]))
+    return batched._replace(teach_steps=np.stack(teach), valid=np.stack([p.valid for p in padded]),
+                            test_sentences=[p.test_sentences for p in padded])

@@ -101,11 +101,11 @@ def _normalized(*weights):
     return tuple(w / total for w in weights)
 
 
-def likelihood_field_table(distance: jnp.ndarray, outside_distance, params: LikelihoodFieldParams,
+def likelihood_field_table(d: jnp.ndarray, params: LikelihoodFieldParams,
                            max_range) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """Per-cell endpoint log-density (padded) and the log-probability of a max-range reading."""
+    """Per-cell endpoint log-density from a (padded) distance table, and the log-probability
+    of a max-range reading."""
     z_hit, z_rand, z_max = _normalized(params.z_hit, params.z_rand, params.z_max)
-    d = pad_table(distance, outside_distance)
     log_hit = (jnp.log(z_hit) - 0.5 * (d / params.sigma_hit) ** 2
                - jnp.log(params.sigma_hit * jnp.sqrt(2 * jnp.pi)))
     log_p = jnp.logaddexp(log_hit, jnp.log(z_rand / max_range))
@@ -124,13 +124,20 @@ def likelihood_field(grid: OccupancyGrid, sensor: RangeSensor,
     tracking forward by 4.4 cm at 5 cm cells with clean scans (measured on the built-in room).
     """
     params = likelihood_field_params() if params is None else params
+    distance = boundary_distance(grid, supersample, max_dist)
+    log_p_cell, log_p_max = likelihood_field_table(distance, params, sensor.max_range)
+    return LikelihoodField(log_p_cell, grid.origin[:2], supersample / grid.resolution, sensor,
+                           log_p_max)
+
+
+def boundary_distance(grid: OccupancyGrid, supersample: int = 2, max_dist: float = 2.0) -> jnp.ndarray:
+    """The likelihood field's distance table [H·s+2, W·s+2] in metres: from each fine cell
+    centre to the nearest obstacle boundary, from either side, capped at ``max_dist``, with the
+    off-map border at ``max_dist`` (off-map endpoints are far from everything, as in amcl)."""
     occupied = jnp.repeat(jnp.repeat(occupied_mask(grid), supersample, 0), supersample, 1)
-    fine_res = grid.resolution / supersample
     to_boundary = jnp.where(occupied, edt(~occupied), edt(occupied))
-    distance = jnp.minimum(to_boundary * fine_res, max_dist)
-    # Off-map endpoints count as far from everything, as in amcl.
-    log_p_cell, log_p_max = likelihood_field_table(distance, max_dist, params, sensor.max_range)
-    return LikelihoodField(log_p_cell, grid.origin[:2], 1.0 / fine_res, sensor, log_p_max)
+    distance = jnp.minimum(to_boundary * (grid.resolution / supersample), max_dist)
+    return pad_table(distance, max_dist)
 
 
 # ----------------------------------------------------------------------------------------------
