@@ -65,3 +65,17 @@ def test_bag_of_words_matches_kana_and_romaji_vocabularies():
     spoken = utterances(5, [1, 3], ["げんかん", "げんかん げんかん"], ("げんかん",), word_weights=[0.5])
     assert spoken.heard.tolist() == [False, True, False, True, False]
     assert np.asarray(spoken.O)[:, 0].tolist() == [0, 0.5, 0, 1.0, 0]
+
+
+def test_localize_command_on_the_dataset_stream(sigverse_path, capsys):
+    """The command's interface: one JSON line with the keys users script against."""
+    import json
+
+    from spcoa_jax.cli import main
+
+    assert main(["localize", "--data", str(sigverse_path), "--particles", "50", "--seeds", "2",
+                 "--lag", "5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("mean_error_m", "EAR", "filtered_teaching_error_m", "smoothed_teaching_error_m"):
+        assert np.isfinite(out[key]) and len(out["per_trial"][key]) == 2
+    assert out["steps"] == 6712 and 0.0 <= out["EAR"] <= 1.0

@@ -80,30 +80,20 @@ def main(args: argparse.Namespace) -> int:
 
         theta, vocab, _, meta = load_theta(args.concepts)
         word_weights = meta.get("word_weights")
-
-    def spoken_in(problem, steps):
-        if theta is None:
-            return None
-        return utterances(steps, problem.teach_steps, problem.test_sentences, vocab, word_weights)
-
     if args.world:
-        problems = stack([world_problem(args.world, seed) for seed in range(args.seeds)])
-        steps = problems.valid.shape[1]
-        spoken = None
-        if theta is not None:
-            per_trial = [utterances(steps, t, s, vocab, word_weights)
-                         for t, s in zip(problems.teach_steps, problems.test_sentences)]
-            spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *per_trial)
-        err, err_s = jax.vmap(run, in_axes=(0, 0, None, 0))(keys, arrays_only(problems), theta, spoken)
-        valid, teach = problems.valid, problems.teach_steps
-    else:
-        problem = data_problem(args.data)
-        spoken = spoken_in(problem, problem.valid.shape[0])
-        err, err_s = jax.vmap(run, in_axes=(0, None, None, None))(keys, arrays_only(problem), theta, spoken)
-        valid = np.broadcast_to(problem.valid, (args.seeds, problem.valid.shape[0]))
-        teach = np.broadcast_to(problem.teach_steps, (args.seeds, problem.teach_steps.shape[0]))
+        problems = [world_problem(args.world, seed) for seed in range(args.seeds)]
+    else:  # one recorded stream: the trials differ only in their keys
+        problems = [data_problem(args.data)] * args.seeds
+    batch = stack(problems)
+    spoken = None
+    if theta is not None:
+        steps = batch.valid.shape[1]
+        spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *[
+            utterances(steps, t, s, vocab, word_weights)
+            for t, s in zip(batch.teach_steps, batch.test_sentences)])
+    err, err_s = jax.vmap(run, in_axes=(0, 0, None, 0))(keys, arrays_only(batch), theta, spoken)
     result = {"source": args.world or str(args.data), "global": args.global_start,
               "particles": args.particles, "lag": args.lag, "concepts": args.concepts,
-              **summarize(err, err_s, valid, teach)}
+              **summarize(err, err_s, batch.valid, batch.teach_steps)}
     print(json.dumps(result))
     return 0

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from kernels.raycast import cast_rays, cell_lookup, pad_table
+from kernels.raycast import cast_rays, pad_table
 from kernels.distance import edt
 from spcoa_jax.world.grid import OccupancyGrid, distance_field, occupied_mask
 
