@@ -54,9 +54,8 @@ def cell_to_world(grid: OccupancyGrid, rc: jnp.ndarray) -> jnp.ndarray:
     return grid.origin[:2] + (rc[..., ::-1].astype(jnp.float32) + 0.5) * grid.resolution
 
 
-def free_mask(grid: OccupancyGrid, occupied_thresh: float = 0.65, free_thresh: float = 0.196):
+def free_mask(grid: OccupancyGrid, free_thresh: float = 0.196):
     """Cells a robot may stand in: known and below the free threshold."""
-    del occupied_thresh  # the free set only depends on the free threshold
     return (~grid.unknown) & (grid.occupancy < free_thresh)
 
 
