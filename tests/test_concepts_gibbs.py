@@ -13,6 +13,7 @@ import pytest
 from scipy import stats
 
 from spcoa_jax.concepts.fit import fit
+from spcoa_jax.errors import SpcoaError
 from spcoa_jax.concepts.hyper import Hyper, counts, log_joint_collapsed, niw_posterior
 
 TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
@@ -124,3 +125,58 @@ def test_same_seed_same_result_on_one_and_four_devices():
     one, four = eval(here["result"]), eval(four)
     assert one[0] == 1 and four[0] == 4
     assert one[1:] == four[1:]
+
+
+def test_resample_positions_draws_the_product_gaussian():
+    # eq. 21's step alone: x_t ~ N(x̂_t, s² I) N(μ_{i_t}, Σ_{i_t}), against the closed form
+    from spcoa_jax.concepts.gibbs import resample_positions
+    n, s = 20_000, 0.3
+    Sigma = np.array([[[0.2, 0.05], [0.05, 0.1]], [[1.0, -0.3], [-0.3, 0.5]]])
+    M = np.linalg.cholesky(np.linalg.inv(Sigma)[:, ::-1, ::-1])[:, ::-1, ::-1]  # upper factor
+    mu = np.array([[1.0, -1.0], [-2.0, 0.5]])
+    i = np.arange(n) % 2
+    x_hat = np.tile([[0.5, 0.2], [-1.0, 1.0]], (n // 2, 1))
+    x = np.asarray(jax.jit(resample_positions, static_argnums=5)(
+        jax.random.key(4), jnp.asarray(x_hat, jnp.float32), jnp.asarray(i),
+        jnp.asarray(mu, jnp.float32), jnp.asarray(M, jnp.float32), s), np.float64)
+    for k in range(2):
+        P = np.linalg.inv(Sigma[k]) + np.eye(2) / s ** 2
+        cov = np.linalg.inv(P)
+        mean = cov @ (x_hat[k] / s ** 2 + np.linalg.solve(Sigma[k], mu[k]))
+        xk = x[i == k]
+        for d in range(2):
+            assert stats.kstest(xk[:, d], stats.norm(mean[d], np.sqrt(cov[d, d])).cdf).pvalue > 1e-3
+        c = np.cov(xk.T)[0, 1]
+        assert abs(c - cov[0, 1]) < 5 * np.sqrt((cov[0, 0] * cov[1, 1] + cov[0, 1] ** 2) / len(xk))
+
+
+@pytest.mark.slow
+def test_resample_x_chain_matches_quadrature_of_the_position_posterior():
+    # One concept, one position distribution, 1-D: the chain's x_t marginals against
+    # Gauss–Hermite quadrature of p(x | x̂) ∝ Π N(x_t | x̂_t, s²) · ∫ N(x | μ, Σ) NIW(μ, Σ).
+    h = Hyper(L=1, K=1, m0=(0.0,), kappa0=1.0, V0=((0.5,),), nu0=3.0)
+    x_hat, s = np.array([[-0.3], [0.4]]), 0.5
+    O1 = jnp.zeros((2, 1))
+    r = fit(jax.random.key(5), jnp.asarray(x_hat, jnp.float32), O1, h, chains=CHAINS,
+            iterations=30, resample_x=True, x_sd=s)
+    xs = np.asarray(r.state.x, np.float64)[:, :, 0]
+    nodes, weights = np.polynomial.hermite.hermgauss(60)
+    g1, g2 = np.meshgrid(nodes, nodes, indexing="ij")
+    pts = np.stack([x_hat[0, 0] + np.sqrt(2) * s * g1.ravel(),
+                    x_hat[1, 0] + np.sqrt(2) * s * g2.ravel()], 1)
+    with jax.enable_x64(True):
+        lj = np.asarray(jax.jit(jax.vmap(lambda p: log_joint_collapsed(
+            p[:, None], jnp.zeros((2, 1)), jnp.zeros(2, int), jnp.zeros(2, int), h)))(
+            jnp.asarray(pts)))
+    w = np.outer(weights, weights).ravel() * np.exp(lj - lj.max())
+    w /= w.sum()
+    for t in range(2):
+        mean = w @ pts[:, t]
+        sd = np.sqrt(w @ (pts[:, t] - mean) ** 2)
+        assert abs(xs[:, t].mean() - mean) < 5 * sd / np.sqrt(CHAINS)
+        assert abs(xs[:, t].std() / sd - 1) < 5 / np.sqrt(2 * CHAINS)
+
+
+def test_bad_x_sd_is_rejected():
+    with pytest.raises(SpcoaError, match="x_sd"):
+        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, resample_x=True, x_sd=0.0)

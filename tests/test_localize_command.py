@@ -3,10 +3,11 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from spcoa_jax.localize.command import summarize
 from spcoa_jax.localize.concept_mcl import bag_of_words, utterances
-from spcoa_jax.localize.problem import Problem, pad, stack
+from spcoa_jax.localize.problem import Problem, arrays_only, pad, stack
 from spcoa_jax.localize.sensor import likelihood_field, likelihood_field_params, make_sensor
 from spcoa_jax.localize.motion import make_noise
 from spcoa_jax.localize.mcl import mcl, particles_at
@@ -79,3 +80,87 @@ def test_localize_command_on_the_dataset_stream(sigverse_path, capsys):
     for key in ("mean_error_m", "EAR", "filtered_teaching_error_m", "smoothed_teaching_error_m"):
         assert np.isfinite(out[key]) and len(out["per_trial"][key]) == 2
     assert out["steps"] == 6712 and 0.0 <= out["EAR"] <= 1.0
+
+
+def _mirror_room():
+    """A bare 2 m x 3 m room, symmetric under the half-turn (x, y, θ) -> (2 - x, 3 - y, θ + π),
+    and a robot whose 0.3 m range sensor never reaches a wall: every scan reads max range, so
+    the sensor model weighs every pose alike and only the place name can tell where it is."""
+    from spcoa_jax.localize.motion import odometry_increments
+
+    res, border = 0.05, 2
+    occ = np.ones((60 + 2 * border, 40 + 2 * border), np.float32)
+    occ[border:-border, border:-border] = 0
+    grid = make_grid(occ, res, origin=(-border * res, -border * res, 0.0))
+    sensor = make_sensor(8, 2 * np.pi, 0.3)
+    # it stands still, as at a teaching place: its heading stays unknown, so a cloud that
+    # moved would fan out
+    steps = 10
+    x0 = np.array([0.6, 0.8, np.pi / 2], np.float32)
+    x_true = np.tile(x0, (steps, 1))
+    u = odometry_increments(jnp.asarray(np.vstack([x0, x_true])))
+    stream = Stream(u, jnp.full((steps, 8), 0.3), jnp.asarray(x_true), jnp.asarray(x0))
+    return Problem(grid, sensor, likelihood_field_params(), make_noise(0.01, 0.01, 0.01, 0.01),
+                   stream, np.array([0]), np.ones(steps, bool), ("ここ わ げんかん だ よ",))
+
+
+def _two_place_theta():
+    """Θ of two concepts, each one position distribution: ``げんかん`` where the robot is,
+    ``ごみばこ`` at the mirror image of that place."""
+    from spcoa_jax.concepts.hyper import Theta
+
+    W = np.array([[0.9, 0.01, 0.09], [0.01, 0.9, 0.09]], np.float32)
+    return Theta(log_W=jnp.log(W), mu=jnp.array([[0.6, 0.8], [1.4, 2.2]]),
+                 Sigma=jnp.broadcast_to(0.04 * jnp.eye(2), (2, 2, 2)),
+                 log_phi=jnp.log(jnp.array([[1.0, 1e-30], [1e-30, 1.0]])),
+                 log_pi=jnp.log(jnp.array([0.5, 0.5]))), ("げんかん", "ごみばこ", "だ")
+
+
+def test_concepts_pick_the_mode_that_geometry_cannot():
+    """Known answer: with a sensor that sees nothing, global MCL's cloud stays uniform and its
+    mean stays at the room's centre (1.2-1.4 m from the robot); hearing "ここ わ げんかん だ よ"
+    on the first step weights the particles by eq. 23, whose two modes (げんかん here, ごみばこ
+    at the mirror place) differ by W's factor 90, so the estimate moves to げんかん's place:
+    within a few cm of the robot in every trial, with the same keys."""
+    from spcoa_jax.localize.command import localize
+    from spcoa_jax.localize.mcl import MCLConfig
+
+    problem = _mirror_room()
+    theta, vocab = _two_place_theta()
+    steps = problem.valid.shape[0]
+    spoken = utterances(steps, problem.teach_steps, problem.test_sentences, vocab)
+    keys = jax.random.split(jax.random.key(3), 8)
+    run = jax.vmap(lambda k, th, sp: localize(k, arrays_only(problem), th, sp, num_particles=1000,
+                                              config=MCLConfig(), global_start=True)[0],
+                   in_axes=(0, None, None))
+    plain = np.asarray(run(keys, None, None))
+    aided = np.asarray(run(keys, theta, spoken))
+    assert np.isfinite(plain).all() and np.isfinite(aided).all()
+    centre = np.linalg.norm(np.asarray(problem.stream.x_true)[:, :2] - [1.0, 1.5], axis=1)
+    # a uniform cloud of 1,000 particles has its mean within ~4 cm of the centre (3σ)
+    np.testing.assert_allclose(plain, np.broadcast_to(centre, plain.shape), atol=0.12)
+    # the weighted mean of ~90 effective particles of σ = 0.2 m: within 0.1 m (4σ of the mean)
+    assert aided.max() < 0.1
+
+
+@pytest.mark.slow
+def test_room_test_run_is_the_same_route_in_every_trial():
+    """The paper's test run (§V-C): the route and the utterance positions are shared by all
+    trials, which differ in their noise; one visit per (place, name) pair, each hearing the
+    held-out phrase; the robot starts where the first name is heard."""
+    from spcoa_jax.localize.command import world_test_problem
+    from spcoa_jax.world.layouts import TEST_PHRASE, room
+
+    a, b = world_test_problem("room", 0, 0), world_test_problem("room", 0, 1)
+    np.testing.assert_array_equal(np.asarray(a.stream.x_true), np.asarray(b.stream.x_true))
+    np.testing.assert_array_equal(a.teach_steps, b.teach_steps)
+    assert a.test_sentences == b.test_sentences
+    assert not np.allclose(np.asarray(a.stream.u), np.asarray(b.stream.u))
+    world = room(0)
+    pairs = sorted(n for names in world.place_names_kana for n in names)
+    heard = sorted(s.split()[2] for s in a.test_sentences)
+    assert heard == pairs and all(s == TEST_PHRASE.replace("**", s.split()[2])
+                                  for s in a.test_sentences)
+    x = np.asarray(a.stream.x_true)
+    np.testing.assert_allclose(x[a.teach_steps[0], :2], np.asarray(a.stream.x0)[:2], atol=1e-6)
+    assert a.teach_steps[0] < 10 and a.stream.z.shape[1] == 64 // 4

@@ -101,3 +101,81 @@ def test_every_resampler_tracks(stream, model, resampler):
                    MCLConfig(resampler=resampler, ess_threshold=1.0))
     assert bool(trace.resampled.all())
     assert float(localization_error(trace.mean, stream.x_true).mean()) < 0.1
+
+
+@pytest.fixture(scope="module")
+def kidnapped(stream):
+    """Two laps of the loop; at the start of the second the robot is carried half a lap away
+    (the odometry does not see it: its next increment is an ordinary step)."""
+    half = stream.u.shape[0] // 2
+    roll = lambda a: jnp.roll(a, -half, axis=0)  # noqa: E731
+    return stream._replace(u=jnp.concatenate([stream.u, roll(stream.u)]),
+                           z=jnp.concatenate([stream.z, roll(stream.z)]),
+                           x_true=jnp.concatenate([stream.x_true, roll(stream.x_true)]))
+
+
+@pytest.mark.parametrize("inject", ["none", "uniform"])
+def test_augmented_mcl_recovers_a_kidnapped_robot(world, kidnapped, model, inject):
+    config = MCLConfig(inject=inject, alpha_slow=0.01, alpha_fast=0.2,
+                       evidence_scale=float(SENSOR.angles.shape[0]))
+    _, trace = mcl(jax.random.key(4), particles_at(kidnapped.x0, 2000), kidnapped.u, kidnapped.z,
+                   model, NOISE, config, grid=world)
+    err = np.asarray(localization_error(trace.mean, kidnapped.x_true))
+    lap = kidnapped.u.shape[0] // 2
+    assert err[:lap].max() < 0.2  # tracking: w_fast stays above w_slow, nothing injected
+    assert float(np.asarray(trace.injected)[:lap].max()) == 0.0
+    if inject == "none":
+        assert err[-10:].min() > 0.5  # the plain filter stays where the robot was
+    else:
+        assert float(np.asarray(trace.injected)[lap:].max()) > 0.0
+        assert err[-10:].max() < 0.2
+
+
+def test_injection_rate_follows_table_8_3():
+    """w_slow, w_fast are exponential averages of the evidence; the rate is 1 - w_fast/w_slow."""
+    from spcoa_jax.localize.mcl import Recovery, injection_rate
+
+    config = MCLConfig(alpha_slow=0.05, alpha_fast=0.5)
+    log_ev = np.log(np.array([1.0, 2.0, 2.0, 0.5, 0.01, 0.01, 3.0]))
+    slow = fast = 0.0
+    recovery = Recovery(jnp.float32(-jnp.inf), jnp.float32(-jnp.inf))
+    for value in log_ev:
+        slow += config.alpha_slow * (np.exp(value) - slow)
+        fast += config.alpha_fast * (np.exp(value) - fast)
+        recovery, rate = injection_rate(recovery, jnp.float32(value), config)
+        np.testing.assert_allclose(float(rate), max(0.0, 1.0 - fast / slow), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.exp(float(recovery.log_slow)), slow, rtol=1e-5)
+
+
+def test_injection_config_is_checked(world, stream, model):
+    with pytest.raises(ValueError, match="needs the grid"):
+        mcl(jax.random.key(0), particles_at(stream.x0, 10), stream.u, stream.z, model, NOISE,
+            MCLConfig(inject="uniform"))
+    with pytest.raises(ValueError, match="must be one of"):
+        mcl(jax.random.key(0), particles_at(stream.x0, 10), stream.u, stream.z, model, NOISE,
+            MCLConfig(inject="everywhere"), grid=world)
+
+
+@pytest.mark.slow
+def test_sigverse_beam_skip_tracks_past_the_unmapped_furniture(sigverse_path):
+    """SIGVerseV2 steps 1000-1399 from the pseudo-truth at step 999 (close to the truth: the
+    teachings 941 and 1,042 around it have 7-8 cm corrections), scored at the seven teaching
+    steps only, where the truth is exact. The plain likelihood field follows the faces the map
+    lacks (0.62-2.3 m off from teaching 1,240 on, seeds 0-3); with the problem's beam skipping
+    the filter stays within 0.27 m."""
+    from spcoa_jax.localize.problem import data_problem, sensor_model
+
+    problem = data_problem(sigverse_path)
+    s, a, b = problem.stream, 1000, 1400
+    teach = np.sort(problem.teach_steps[(problem.teach_steps >= a) & (problem.teach_steps < b)])
+    assert len(teach) == 7
+
+    def teaching_errors(model):
+        _, trace = mcl(jax.random.key(0), particles_at(s.x_true[a - 1], 1000), s.u[a:b], s.z[a:b],
+                       model, problem.noise)
+        return np.asarray(localization_error(trace.mean, s.x_true[a:b]))[teach - a]
+
+    plain = teaching_errors(likelihood_field(problem.grid, problem.sensor, problem.lf_params))
+    skipping = teaching_errors(sensor_model(problem))
+    assert plain[3:].min() > 0.5
+    assert skipping.max() < 0.4

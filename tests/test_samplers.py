@@ -60,6 +60,38 @@ def test_categorical_matches_probabilities_and_skips_zero_weights():
     assert stats.chisquare(counts[p > 0], N * p[p > 0]).pvalue > P_MIN
 
 
+def test_categorical_many_outcomes_uses_cumsum_path():
+    p = np.zeros(100)
+    p[[3, 50, 99]] = [0.2, 0.5, 0.3]
+    logits = jnp.log(jnp.asarray(p, jnp.float32))
+    draws = np.asarray(samplers.categorical(jax.random.key(13), jnp.tile(logits, (N, 1))))
+    counts = np.bincount(draws, minlength=len(p))
+    assert counts[p == 0].sum() == 0
+    assert stats.chisquare(counts[p > 0], N * p[p > 0]).pvalue > P_MIN
+
+
+def test_philox_matches_known_answers():
+    # Random123's known-answer vectors for Philox-4x32-10: (key, counter) -> output
+    kat = [((0, 0), (0, 0, 0, 0), (0x6627e8d5, 0xe169c58d, 0xbc57ac4c, 0x9b00dbd8)),
+           ((0xffffffff,) * 2, (0xffffffff,) * 4, (0x408f276d, 0x41c83b0e, 0xa20bc7c6, 0x6d5451fd)),
+           ((0xa4093822, 0x299f31d0), (0x243f6a88, 0x85a308d3, 0x13198a2e, 0x03707344),
+            (0xd16cfe09, 0x94fdcceb, 0x5001e420, 0x24126ea1))]
+    for key, counter, expected in kat:
+        out = jax.jit(samplers._philox)(*(jnp.asarray([v], jnp.uint32) for v in key + counter))
+        assert [int(o[0]) for o in out] == list(expected)
+
+
+def test_random_words_are_uniform_and_independent():
+    w = [np.asarray(v, np.float64) for v in jax.jit(samplers.random_words, static_argnums=1)(
+        jax.random.key(14), (N,))]
+    u = [(v + 0.5) / 2.0 ** 32 for v in w]
+    for v in u:
+        assert stats.kstest(v, "uniform").pvalue > P_MIN
+    # the four words of a block, and neighbouring blocks, are uncorrelated (s.e. 1/sqrt(N))
+    c = np.corrcoef(np.stack(u + [np.roll(u[0], 1)]))
+    assert np.all(np.abs(c[np.triu_indices(5, 1)]) < 5 / np.sqrt(N))
+
+
 def test_categorical_extreme_logits():
     logits = jnp.array([[-1e30, 0.0, -1e30], [-200.0, -100.0, -1e4]])
     d = samplers.categorical(jax.random.key(6), logits)
@@ -82,14 +114,41 @@ def test_inverse_wishart_marginal_and_mean():
     assert abs(off.mean() - Psi[0, 1] / (nu - 3)) < 5 * off.std() / np.sqrt(N)
 
 
-def test_inverse_wishart_precision_factor_consistent():
+def test_inverse_wishart_factors_consistent():
     nu = jnp.array([3.0, 40.0])
     Psi = jnp.array([[[0.1, 0.0], [0.0, 0.1]], [[3.0, -1.0], [-1.0, 2.0]]])
     key = jax.random.key(8)
-    M = jax.jit(samplers.inverse_wishart_precision_factor)(key, nu, Psi)
+    M, M_inv = jax.jit(samplers.inverse_wishart_factors)(key, nu, Psi)
     S = jax.jit(samplers.inverse_wishart)(key, nu, Psi)
-    np.testing.assert_allclose(np.linalg.inv(np.asarray(S)), np.asarray(M @ jnp.swapaxes(M, 1, 2)),
-                               rtol=1e-4)
+    M, M_inv, S = (np.asarray(v, np.float64) for v in (M, M_inv, S))
+    np.testing.assert_allclose(np.linalg.inv(S), M @ np.swapaxes(M, 1, 2), rtol=1e-4)
+    np.testing.assert_allclose(M @ M_inv, np.broadcast_to(np.eye(2), M.shape), atol=1e-5)
+    assert np.all(np.tril(M, -1) == 0) and np.all(np.diagonal(M, axis1=1, axis2=2) > 0)
+
+
+def test_gaussian_information_moments():
+    P = np.array([[4.0, 1.5], [1.5, 2.0]])
+    h = np.array([1.0, -2.0])
+    x = np.asarray(jax.jit(samplers.gaussian_information)(
+        jax.random.key(11), jnp.tile(jnp.asarray(P, jnp.float32), (N, 1, 1)),
+        jnp.tile(jnp.asarray(h, jnp.float32), (N, 1))), np.float64)
+    cov = np.linalg.inv(P)
+    mean = cov @ h
+    for j in range(2):
+        assert stats.kstest(x[:, j], stats.norm(mean[j], np.sqrt(cov[j, j])).cdf).pvalue > P_MIN
+    # the correlation's sampling error is (1 - rho²)/sqrt(N); 5 of those
+    rho = cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1])
+    assert abs(np.corrcoef(x.T)[0, 1] - rho) < 5 * (1 - rho ** 2) / np.sqrt(N)
+
+
+def test_tiny_matmul_matches_numpy_under_jit():
+    rng = np.random.default_rng(12)
+    A, B = rng.normal(size=(50, 2, 3)), rng.normal(size=(50, 3, 2))
+    v = rng.normal(size=(50, 3))
+    f = jax.jit(lambda A, B, v: (-0.5 * samplers.tiny_matmul(A, B), samplers.tiny_matvec(A, v)))
+    AB, Av = f(*(jnp.asarray(a, jnp.float32) for a in (A, B, v)))
+    np.testing.assert_allclose(np.asarray(AB), -0.5 * A @ B, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(Av), np.einsum("kij,kj->ki", A, v), rtol=1e-5, atol=1e-5)
 
 
 def test_uniforms_and_normals_match_their_cdfs():

@@ -140,3 +140,48 @@ def test_beam_model_prefers_true_pose(box):
     poses = jnp.stack([truth, truth + jnp.array([0.3, 0.0, 0.0]), truth + jnp.array([0.0, 0.0, 0.3])])
     ll = np.asarray(model.log_likelihood(z, poses))
     assert ll[0] > ll[1] and ll[0] > ll[2]
+
+
+def test_beam_skip_leaves_out_beams_that_hit_unmapped_things(box):
+    """A pillar the map lacks: its beams are near no mapped obstacle for any particle, so they
+    are skipped; the wall beams are kept and scored exactly as by the plain field; with every
+    return unexplained the filter is taken to be lost and all beams count (amcl's rule)."""
+    from spcoa_jax.localize.sensor import beam_skip
+
+    world = np.asarray(box.occupancy).copy()
+    world[25:35, 40:44] = 1.0  # 0.5 m x 0.2 m pillar at x = 1.0-1.2 m, y = 0.75-1.25 m
+    world = make_grid(world, RES, origin=(-1.0, -0.5, 0.0))
+    sensor = make_sensor(beams=16, fov=np.pi, max_range=6.0)
+    truth = jnp.array([0.0, 1.0, 0.0])
+    z = ray_caster(world).expected_ranges(sensor, truth)
+    params = likelihood_field_params(z_hit=0.8, z_rand=0.1, z_max=0.1, sigma_hit=0.05)
+    field = likelihood_field(box, sensor, params)
+    x = truth + jax.random.normal(jax.random.key(0), (64, 3)) * jnp.array([0.01, 0.01, 0.005])
+    model = beam_skip(field, params, skip_distance=0.1, min_explained=0.5, max_skipped=0.9)
+
+    def explained(z):
+        """Fraction of particles whose endpoint of each beam is within 0.1 m of a mapped wall
+        face (the box's inner faces, computed directly)."""
+        heading = np.asarray(x[:, 2:3]) + np.asarray(sensor.angles)
+        ex = np.asarray(x[:, :1]) + np.asarray(z) * np.cos(heading)
+        ey = np.asarray(x[:, 1:2]) + np.asarray(z) * np.sin(heading)
+        walls = np.minimum.reduce([ex + 0.95, 2.95 - ex, ey + 0.45, 2.45 - ey])
+        return (np.abs(walls) <= 0.1).mean(0), ex, ey
+
+    fraction, ex, ey = explained(z)
+    on_pillar = (np.abs(ex - 1.1) < 0.15).all(0) & (np.abs(ey - 1.0) < 0.3).all(0)
+    assert on_pillar.sum() >= 2 and np.all(fraction[on_pillar] == 0)
+    keep = fraction >= 0.5
+    assert np.array_equal(keep, ~on_pillar)
+    per_beam = np.asarray(field.beam_log_likelihood(z, x))
+    np.testing.assert_allclose(np.asarray(model.log_likelihood(z, x)), per_beam[:, keep].sum(1),
+                               rtol=1e-5)
+    np.testing.assert_allclose(per_beam.sum(1), np.asarray(field.log_likelihood(z, x)), rtol=1e-5)
+    # the threshold is the field's log-density at skip_distance (direct formula)
+    expected = np.log(0.8 * stats.norm.pdf(0.1, scale=0.05) + 0.1 / 6.0)
+    assert float(model.near_log_p) == pytest.approx(expected, rel=1e-5)
+    # every return unexplained (the scan read 0.6 of each range): the full update
+    short = z * 0.6
+    assert explained(short)[0].max() < 0.5
+    np.testing.assert_allclose(np.asarray(model.log_likelihood(short, x)),
+                               np.asarray(field.log_likelihood(short, x)), rtol=1e-5)

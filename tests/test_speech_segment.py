@@ -72,6 +72,23 @@ def test_forward_filtering_backward_sampling_is_exact():
     assert _words(cand, types, best_words(model, cand, amw)) == max(exact, key=exact.get)
 
 
+def test_remembered_base_measure_follows_the_spelling_model():
+    """``add`` reuses the p0 the sampler computed only while the spelling model is unchanged."""
+    cand, types, model, wt = _tiny_model()
+    rng = np.random.default_rng(3)
+    seated = []
+    for step in range(40):
+        sample_words(rng, model, cand)  # remembers p0 of the utterance's types
+        if seated and step % 3 == 0:
+            model.remove(rng, seated.pop())
+        else:
+            seated.append([int(w) for w in rng.integers(len(types), size=rng.integers(1, 3))])
+            model.add(rng, seated[-1])
+        cached = [model.log_p0(w) for w in range(model.W + 1)]
+        model._known = (-1,) + model._known[1:]
+        assert cached == pytest.approx([model.log_p0(w) for w in range(model.W + 1)], rel=1e-12)
+
+
 @pytest.mark.parametrize("dense", [True, False])
 def test_seating_stays_consistent(dense):
     rng = np.random.default_rng(1)
@@ -162,3 +179,19 @@ def test_command_on_a_lattice_folder(tmp_path, capsys):
     args.reference = bad
     with pytest.raises(Exception, match="1 transcripts for 9 lattices"):
         command.main(args)
+
+
+def test_bench_corpus_repeats_sentences_with_fresh_noise(sigverse_path, monkeypatch):
+    from spcoa_jax.speech import bench
+    from spcoa_jax.speech.lattice import oracle_errors
+    from spcoa_jax.world.spcodataset import load_spcodataset
+    spoken = [kana_to_syllables(s.replace(" ", "")) for s in load_spcodataset(sigverse_path).sentences]
+    monkeypatch.setattr(bench, "_CHUNK", 50)  # two recognizer calls
+    lats = bench.simulated_corpus(jax.random.key(0), 95)
+    assert len(lats) == 95
+    own = np.array([oracle_errors(l, spoken[k % 90]) for k, l in enumerate(lats)])
+    other = np.array([oracle_errors(l, spoken[(k + 1) % 90]) for k, l in enumerate(lats)])
+    assert own.sum() < 0.3 * sum(len(spoken[k % 90]) for k in range(95))
+    assert (own < other).mean() > 0.9  # each lattice is its own sentence heard, not a neighbour's
+    copies = [(lats[k], lats[k + 90]) for k in range(5)]
+    assert any(a.src.size != b.src.size or not np.array_equal(a.label, b.label) for a, b in copies)

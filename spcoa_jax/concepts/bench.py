@@ -20,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--V", type=int, default=200)
     parser.add_argument("--iterations", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--resample-x", action="store_true",
+                        help="include eq. 21's position draw in every sweep")
 
 
 def synthetic(key, N: int, V: int, places: int = 8, words_per_utterance: int = 5):
@@ -38,14 +40,20 @@ def run(args: argparse.Namespace) -> dict:
     hyper = Hyper(L=args.L, K=args.K)
     x, O = synthetic(jax.random.key(0), args.N, args.V)
     keys = chain_keys(jax.random.key(1), args.chains)
+
+    def run_once():
+        jax.block_until_ready(_fit_chains(keys, x, O, hyper, args.iterations, 0,
+                                          args.resample_x))
+
     t0 = time.perf_counter()
-    jax.block_until_ready(_fit_chains(keys, x, O, hyper, args.iterations, 0))
+    run_once()
     compile_s = time.perf_counter() - t0
-    best = float("inf")
+    best, cpu = float("inf"), float("inf")
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(_fit_chains(keys, x, O, hyper, args.iterations, 0))
-        best = min(best, time.perf_counter() - t0)
+        t0, c0 = time.perf_counter(), time.process_time()
+        run_once()
+        best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
     return {"chain_iterations_per_s": args.chains * args.iterations / best,
-            "seconds": best, "compile_and_first_run_s": compile_s, "chains": args.chains,
+            "seconds": best, "cpu_seconds": cpu, "compile_and_first_run_s": compile_s,
+            "resample_x": args.resample_x, "chains": args.chains,
             "iterations": args.iterations, "N": args.N, "L": args.L, "K": args.K, "V": args.V}

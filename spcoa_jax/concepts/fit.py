@@ -41,11 +41,22 @@ def word_concept_mutual_information(O, C, L: int):
                                          - jnp.log(jnp.where(p > 0, outer, 1.0))), 0.0))
 
 
-@partial(jax.jit, static_argnames=("hyper", "iterations", "anneal"))
-def _fit_chains(keys, x, O, hyper: Hyper, iterations: int, anneal: int):
+def log_position_prior(x, x_hat, x_sd: float):
+    """Σ_t log N(x_t | x̂_t, x_sd² I): the prior of the positions that eq. 21 redraws."""
+    D = x.shape[-1]
+    return (-0.5 * jnp.sum((x - x_hat) ** 2) / x_sd ** 2
+            - x.shape[0] * D * (jnp.log(x_sd) + 0.5 * jnp.log(2.0 * jnp.pi)))
+
+
+@partial(jax.jit, static_argnames=("hyper", "iterations", "anneal", "resample_x", "x_sd"))
+def _fit_chains(keys, x, O, hyper: Hyper, iterations: int, anneal: int,
+                resample_x: bool = False, x_sd: float = 0.1):
     def one(key):
-        s = run_chain(key, x, O, hyper, iterations, anneal)
-        return (s, log_joint_collapsed(x, O, s.C, s.i, hyper), log_likelihood(s.theta, x, O),
+        s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd)
+        lj = log_joint_collapsed(s.x, O, s.C, s.i, hyper)
+        if resample_x:
+            lj = lj + log_position_prior(s.x, x, x_sd)
+        return (s, lj, log_likelihood(s.theta, s.x, O),
                 word_concept_mutual_information(O, s.C, hyper.L))
     return jax.vmap(one)(keys)
 
@@ -61,7 +72,8 @@ def chain_keys(key, chains: int):
 
 
 def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
-        anneal: int = 0, select: str = "joint", words: str = "all") -> FitResult:
+        anneal: int = 0, select: str = "joint", words: str = "all", resample_x: bool = False,
+        x_sd: float = 0.1) -> FitResult:
     """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
     of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
     mutual information.
@@ -69,6 +81,11 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
     each word by its mutual information with the selected chain's position clusters
     (:func:`~spcoa_jax.concepts.words.mi_word_weights`), then fits the weighted counts.
+
+    ``resample_x`` adds eq. 21's draw of the positions to every sweep, treating x as teaching
+    positions known up to a localization error of ``x_sd`` metres (see
+    :func:`~spcoa_jax.concepts.gibbs.resample_positions`); the chains are then scored with
+    that prior included. The paper omits the step; off by default.
     """
     if select not in SELECTIONS:
         raise SpcoaError(f"unknown chain selection {select!r}; expected one of {SELECTIONS}",
@@ -77,6 +94,9 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
         raise SpcoaError(f"unknown word mode {words!r}; expected one of {WORD_MODES}", key="words")
     x = jnp.asarray(x, jnp.float32)
     O = jnp.asarray(O, jnp.float32)
+    if not x_sd > 0:
+        raise SpcoaError(f"x_sd must be > 0 metres, got {x_sd}", key="x_sd")
+    x_sd = float(x_sd)
     if x.ndim != 2 or O.ndim != 2 or x.shape[0] != O.shape[0] or x.shape[0] == 0:
         raise SpcoaError(f"expected x [N, D] and O [N, V] with the same N >= 1, got "
                          f"{x.shape} and {O.shape}", key="x/O")
@@ -84,10 +104,10 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if words == "mi":
         key, k_positions = jax.random.split(key)
         place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), hyper,
-                            iterations, anneal)
+                            iterations, anneal, resample_x, x_sd)
         weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
     state, lj, ll, mi = _fit_chains(chain_keys(key, chains), x, O * weights, hyper, iterations,
-                                    anneal)
+                                    anneal, resample_x, x_sd)
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
     return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights)
 

@@ -10,7 +10,8 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import gammaln, logsumexp
 
-from kernels.samplers import inverse_wishart_precision_factor, log_gamma, normals
+from kernels.samplers import (inverse_wishart_factors, log_gamma, normals, tiny_matmul,
+                              tiny_matvec)
 
 
 class Hyper(NamedTuple):
@@ -116,67 +117,34 @@ def log_joint_collapsed(x, O, C, i, hyper: Hyper):
             + _log_niw_evidence(c, hyper))
 
 
-_ROWS = 8  # concepts whose W_l and φ_l are drawn together in one block
+def sample_theta(key, c: Counts, hyper: Hyper):
+    """Θ ~ p(Θ | x, O, C, i): eqs. 15 (W), 17 (μ, Σ), 18 (π), 20 (φ) — exact draws of every
+    block, with zero counts a draw from the prior.
 
-
-def _draw_rows(key, log_W, log_phi, shape_W, shape_phi, fresh):
-    """log_W, log_phi with the rows l where ``fresh[l]`` replaced by log Dir(shape_W[l]) and
-    log Dir(shape_phi[l]) draws; the other rows are kept.
-
-    The fresh rows are drawn _ROWS at a time in a loop that stops after the last of them, so the
-    cost follows the number of fresh concepts, not L.
-    """
-    L, V = shape_W.shape
-    R = min(L, _ROWS)
-    shapes = jnp.concatenate([shape_W, shape_phi], axis=1)
-    order = jnp.argsort(~fresh, stable=True)
-    count = jnp.sum(fresh)
-
-    def block(state):
-        j, lw, lp = state
-        pos = j * R + jnp.arange(R)
-        rows = jnp.where(pos < count, order[jnp.minimum(pos, L - 1)], L)
-        g = log_gamma(jax.random.fold_in(key, j),
-                      jnp.take(shapes, rows, axis=0, mode="fill", fill_value=1.0))
-        g_W, g_phi = g[:, :V], g[:, V:]
-        lw = lw.at[rows].set(g_W - logsumexp(g_W, axis=-1, keepdims=True), mode="drop")
-        lp = lp.at[rows].set(g_phi - logsumexp(g_phi, axis=-1, keepdims=True), mode="drop")
-        return j + 1, lw, lp
-
-    _, log_W, log_phi = jax.lax.while_loop(lambda s: s[0] * R < count, block,
-                                           (jnp.int32(0), log_W, log_phi))
-    return log_W, log_phi
-
-
-def sample_theta(key, c: Counts, hyper: Hyper, previous: Theta | None = None,
-                 fresh=None) -> Theta:
-    """Θ ~ p(Θ | x, O, C, i): eqs. 15 (W), 17 (μ, Σ), 18 (π), 20 (φ) — exact draws.
-
-    Given C and i the blocks are independent. With ``previous`` and a mask ``fresh`` [L], only
-    the concepts l with ``fresh[l]`` get new W_l and φ_l; the others keep ``previous``'s. That
-    is still a Gibbs update (of a block chosen from C, not from Θ) as long as every concept
-    holding data is fresh: an empty concept's W_l and φ_l are independent of everything else,
-    so leaving them alone for a sweep keeps the posterior invariant. With zero counts and no
-    ``previous`` this is a draw from the prior.
+    Returns (Θ, M) with M [K, D, D] the upper-triangular precision factors, Σ_k⁻¹ = M_k M_kᵀ,
+    that eq. 12 of the next sweep evaluates the position densities with. Given C and i the
+    blocks are independent, so all gamma variates of W, φ and π come from one call.
     """
     L, K = hyper.L, hyper.K
     V = c.n_lv.shape[-1]
     D = c.sx_k.shape[-1]
     m_n, kappa_n, V_n, nu_n = niw_posterior(c, hyper)
-    k_rows, k_pi, k_iw, k_mu = jax.random.split(key, 4)
-    if previous is None:
-        previous = Theta(jnp.zeros((L, V)), None, None, jnp.zeros((L, K)), None)
-        fresh = jnp.ones(L, bool)
-    log_W, log_phi = _draw_rows(k_rows, previous.log_W, previous.log_phi, hyper.beta0 + c.n_lv,
-                                hyper.alpha / K + c.n_lk, fresh)
-    log_pi = log_gamma(k_pi, hyper.gamma / L + c.n_l)
-    M = inverse_wishart_precision_factor(k_iw, nu_n, V_n)
-    Minv = jnp.linalg.inv(M)
-    Sigma = jnp.swapaxes(Minv, -1, -2) @ Minv
-    z = normals(k_mu, (K, D))
-    mu = m_n + jnp.einsum("kdj,kd->kj", Minv, z) / jnp.sqrt(kappa_n)[:, None]
-    return Theta(log_W=log_W, mu=mu, Sigma=Sigma, log_phi=log_phi,
-                 log_pi=log_pi - logsumexp(log_pi))
+    k_gamma, k_iw, k_mu = jax.random.split(key, 3)
+    shapes = jnp.concatenate([(hyper.beta0 + c.n_lv).reshape(-1),
+                              (hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l])
+    g = log_gamma(k_gamma, shapes)
+    log_W = g[:L * V].reshape(L, V)
+    log_phi = g[L * V:L * (V + K)].reshape(L, K)
+    log_pi = g[L * (V + K):]
+    M, M_inv = inverse_wishart_factors(k_iw, nu_n, V_n)
+    # Σ = M⁻ᵀ M⁻¹, and μ ~ N(m_n, Σ/κ_n) is m_n + M⁻ᵀ z / √κ_n
+    M_inv_T = jnp.swapaxes(M_inv, -1, -2)
+    Sigma = tiny_matmul(M_inv_T, M_inv)
+    mu = m_n + tiny_matvec(M_inv_T, normals(k_mu, (K, D))) / jnp.sqrt(kappa_n)[:, None]
+    theta = Theta(log_W=log_W - logsumexp(log_W, axis=-1, keepdims=True), mu=mu, Sigma=Sigma,
+                  log_phi=log_phi - logsumexp(log_phi, axis=-1, keepdims=True),
+                  log_pi=log_pi - logsumexp(log_pi))
+    return theta, M
 
 
 def sample_prior(key, hyper: Hyper, V: int, D: int = 2) -> Theta:
@@ -185,4 +153,4 @@ def sample_prior(key, hyper: Hyper, V: int, D: int = 2) -> Theta:
     zero = Counts(n_l=jnp.zeros(L), n_lk=jnp.zeros((L, K)), n_lv=jnp.zeros((L, V)),
                   n_k=jnp.zeros(K), sx_k=jnp.zeros((K, D)), sxx_k=jnp.zeros((K, D, D)),
                   centre=jnp.zeros(D))
-    return sample_theta(key, zero, hyper)
+    return sample_theta(key, zero, hyper)[0]

@@ -15,11 +15,13 @@ def log_gaussian(theta: Theta, xy):
     """[M, K] log N(x_m | μ_k, Σ_k) for positions xy [M, D]."""
     D = xy.shape[-1]
     chol = jnp.linalg.cholesky(theta.Sigma)
-    diff = xy[None, :, :] - theta.mu[:, None, :]                        # [K, M, D]
-    white = jax.scipy.linalg.solve_triangular(chol, jnp.swapaxes(diff, -1, -2), lower=True)
-    maha = jnp.sum(white * white, axis=-2)                               # [K, M]
+    # whiten with the K small inverse factors once, then one batched product over the M points
+    # (a triangular solve per point is what made concept-aided MCL slow)
+    inv = jax.scipy.linalg.solve_triangular(chol, jnp.broadcast_to(jnp.eye(D), chol.shape), lower=True)
+    white = jnp.einsum("kij,mkj->mki", inv, xy[:, None, :] - theta.mu[None, :, :])  # [M, K, D]
+    maha = jnp.sum(white * white, axis=-1)                                          # [M, K]
     log_det = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
-    return (-0.5 * (maha + log_det[:, None] + D * jnp.log(2.0 * jnp.pi))).T
+    return -0.5 * (maha + log_det[None, :] + D * jnp.log(2.0 * jnp.pi))
 
 
 def log_position_given_concept(theta: Theta, xy):
@@ -33,11 +35,14 @@ def log_p_O_given_x(theta: Theta, O_t, xy, conditional: bool = False):
     As in the paper, Σ_l p(O_t | W_l) Σ_k p(x | μ_k, Σ_k) φ_lk π_l, which is p(O_t, x | Θ) and
     so also favours positions near any learned place; ``conditional=True`` divides by p(x | Θ)
     to give the proper conditional. The multinomial coefficient of O_t (constant in x) is omitted.
+    The sums are swapped, Σ_k N(x | μ_k, Σ_k) Σ_l φ_lk π_l p(O_t | W_l), so the concept sum is
+    done once per utterance, not per particle (MCL calls this for M particles every step).
     """
-    log_px_l = log_position_given_concept(theta, xy) + theta.log_pi          # [M, L]
-    joint = logsumexp(log_px_l + (theta.log_W @ O_t)[None, :], axis=-1)
+    per_concept = theta.log_phi + theta.log_pi[:, None]                       # [L, K]
+    log_n = log_gaussian(theta, xy)                                            # [M, K]
+    joint = logsumexp(log_n + logsumexp(per_concept + (theta.log_W @ O_t)[:, None], axis=0), -1)
     if conditional:
-        joint = joint - logsumexp(log_px_l, axis=-1)
+        joint = joint - logsumexp(log_n + logsumexp(per_concept, axis=0), axis=-1)
     return joint
 
 

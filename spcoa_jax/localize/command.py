@@ -1,4 +1,5 @@
-"""``spcoa localize``: MCL with fixed-lag smoothing on a built-in world or a dataset stream."""
+"""``spcoa localize``: MCL with fixed-lag smoothing on a built-in world or a dataset stream, and
+concept-aided MCL (the paper's Algorithm 2) against plain MCL with common random numbers."""
 
 from __future__ import annotations
 
@@ -12,8 +13,9 @@ import numpy as np
 
 from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.localize.problem import Problem, arrays_only, data_problem, stack, world_problem
-from spcoa_jax.localize.sensor import likelihood_field
+from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
+                                        data_problem, sensor_model, stack, world_problem)
+from spcoa_jax.localize.sensor import likelihood_field_params
 from spcoa_jax.metrics import ear, localization_error
 
 
@@ -31,6 +33,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--concepts", help="a folder saved by 'spcoa learn --out': localize with "
                         "the learned concepts, hearing the held-out place-name utterance at "
                         "each teaching step (the paper's Algorithm 2)")
+    parser.add_argument("--test-run", action="store_true",
+                        help="with --world: the paper's localization test (§V-C), one visit to "
+                        "each place of world --world-seed on a route shared by all trials; "
+                        "the trials differ in their sensor noise and MCL keys")
+    parser.add_argument("--world-seed", type=int, default=0,
+                        help="the world of --test-run (that of 'spcoa learn --world' seed 0)")
+    parser.add_argument("--ess-threshold", type=float, default=MCLConfig().ess_threshold,
+                        help="resample when ESS < this fraction of M (1.0: every step, as the paper)")
+    parser.add_argument("--inject", default="none", choices=["none", "uniform", "local"],
+                        help="augmented MCL's random-particle injection (MCLConfig.inject)")
+    parser.add_argument("--baseline", action="store_true",
+                        help="with --concepts: also run plain MCL with the same keys and report "
+                        "it under 'plain'")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
@@ -44,12 +59,26 @@ def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None
         start = particles_uniform(k_init, problem.grid, num_particles)
     else:
         start = particles_at(problem.stream.x0, num_particles)
-    model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
+    model = sensor_model(problem)
     extra = None if theta is None else concept_log_likelihood
     _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise, config,
-                   extra=extra, extra_params=theta, extra_data=spoken)
+                   extra=extra, extra_params=theta, extra_data=spoken, grid=problem.grid)
     x_true = problem.stream.x_true
     return localization_error(trace.mean, x_true), localization_error(trace.smoothed, x_true)
+
+
+def world_test_problem(world: str, seed: int, trial: int,
+                 beam_stride: int = BUILTIN_BEAM_STRIDE) -> Problem:
+    """Trial ``trial`` of the localization test run of built-in world ``seed``
+    (:func:`spcoa_jax.world.scenario.make_test_trial`), as :func:`world_problem` builds a
+    teaching run: every ``beam_stride``-th beam, the held-out phrase at each visit."""
+    from spcoa_jax.world.scenario import make_test_trial
+
+    t = make_test_trial(world, seed, trial)
+    sensor = t.sensor._replace(angles=t.sensor.angles[::beam_stride])
+    stream = t.stream._replace(z=t.stream.z[:, ::beam_stride])
+    return Problem(t.grid, sensor, likelihood_field_params(**BUILTIN_LF), t.odometry_noise,
+                   stream, t.teach_steps, np.ones(t.stream.u.shape[0], bool), t.sentences)
 
 
 def summarize(err, err_smoothed, valid, teach_steps) -> dict:
@@ -71,16 +100,19 @@ def summarize(err, err_smoothed, valid, teach_steps) -> dict:
 def main(args: argparse.Namespace) -> int:
     root = jax.random.key(0)
     keys = jax.vmap(lambda s: jax.random.fold_in(root, s))(jnp.arange(args.seeds))
-    config = MCLConfig(resampler=args.resampler, lag=args.lag)
-    run = partial(localize, num_particles=args.particles, config=config,
-                  global_start=args.global_start)
+    config = MCLConfig(resampler=args.resampler, ess_threshold=args.ess_threshold, lag=args.lag,
+                       inject=args.inject)
+    run = jax.vmap(partial(localize, num_particles=args.particles, config=config,
+                           global_start=args.global_start), in_axes=(0, 0, None, 0))
     theta, vocab, word_weights = None, (), None
     if args.concepts:
         from spcoa_jax.concepts.store import load_theta
 
         theta, vocab, _, meta = load_theta(args.concepts)
         word_weights = meta.get("word_weights")
-    if args.world:
+    if args.world and args.test_run:
+        problems = [world_test_problem(args.world, args.world_seed, trial) for trial in range(args.seeds)]
+    elif args.world:
         problems = [world_problem(args.world, seed) for seed in range(args.seeds)]
     else:  # one recorded stream: the trials differ only in their keys
         problems = [data_problem(args.data)] * args.seeds
@@ -91,9 +123,17 @@ def main(args: argparse.Namespace) -> int:
         spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *[
             utterances(steps, t, s, vocab, word_weights)
             for t, s in zip(batch.teach_steps, batch.test_sentences)])
-    err, err_s = jax.vmap(run, in_axes=(0, 0, None, 0))(keys, arrays_only(batch), theta, spoken)
+    arrays = arrays_only(batch)
+    err, err_s = run(keys, arrays, theta, spoken)
     result = {"source": args.world or str(args.data), "global": args.global_start,
-              "particles": args.particles, "lag": args.lag, "concepts": args.concepts,
+              "particles": args.particles, "lag": args.lag, "ess_threshold": args.ess_threshold,
+              "inject": args.inject,
+              "test_run": bool(args.world and args.test_run), "concepts": args.concepts,
               **summarize(err, err_s, batch.valid, batch.teach_steps)}
+    if theta is not None and args.baseline:
+        # the same keys: plain and concept-aided MCL see the same motion and resampling draws
+        # until the first utterance (common random numbers)
+        err, err_s = run(keys, arrays, None, None)
+        result["plain"] = summarize(err, err_s, batch.valid, batch.teach_steps)
     print(json.dumps(result))
     return 0

@@ -14,7 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.localize.motion import OdometryNoise, make_noise
-from spcoa_jax.localize.sensor import LikelihoodFieldParams, RangeSensor, likelihood_field_params
+from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, beam_skip,
+                                       likelihood_field, likelihood_field_params)
 from spcoa_jax.world.grid import OccupancyGrid
 from spcoa_jax.world.stream import Stream
 
@@ -26,6 +27,13 @@ from spcoa_jax.world.stream import Stream
 SIGVERSE_LF = dict(z_hit=0.524, z_rand=0.238, z_max=0.239, sigma_hit=0.041)
 SIGVERSE_FOV_DEG, SIGVERSE_CENTRE_DEG, SIGVERSE_OFFSET_M = 51.46, 2.39, 0.013
 SIGVERSE_NOISE = (0.003, 0.055, 0.0035, 0.001)
+# SIGVerseV2's map lacks what its sensor sees most (table tops, the kitchen counter 0.45 m in
+# front of the mapped wall, the TV stand): a beam that fewer than 70 % of the particles explain
+# (endpoint within 7.6 cm of a mapped obstacle, where the fitted field's log-density is 0) is
+# skipped. Never forced back on: whole scans of unmapped furniture are common there, and the
+# forced full update is what pulled the filter off (mean error 3.9 m with amcl's 0.9 vs 0.72 m
+# without, seed 0). Chosen on seed 0 of the stream, among min_explained 0.3 / 0.5 / 0.7.
+SIGVERSE_BEAM_SKIP = dict(skip_distance=0.076, min_explained=0.7, max_skipped=1.0)
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
@@ -39,7 +47,9 @@ class Problem(NamedTuple):
     """stream: the run; teach_steps [N]: stream steps of the teaching utterances;
     valid [T]: steps that are real (False on padding added by :func:`stack`);
     test_sentences: the held-out utterance (hiragana) spoken at each teaching step when
-    localizing with learned concepts ("ここ わ ** だ よ", never used in learning)."""
+    localizing with learned concepts ("ここ わ ** だ よ", never used in learning);
+    beam_skip: (skip_distance, min_explained, max_skipped) of :func:`sensor.beam_skip`, or None
+    for the plain likelihood field (:func:`sensor_model` builds the one to use)."""
 
     grid: OccupancyGrid
     sensor: RangeSensor
@@ -49,6 +59,15 @@ class Problem(NamedTuple):
     teach_steps: np.ndarray
     valid: np.ndarray
     test_sentences: tuple[str, ...]
+    beam_skip: tuple | None = None
+
+
+def sensor_model(problem: Problem):
+    """The sensor model p(z_t | x_t) MCL weights ``problem``'s particles with."""
+    model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
+    if problem.beam_skip is None:
+        return model
+    return beam_skip(model, problem.lf_params, *problem.beam_skip)
 
 
 def world_problem(world: str, seed: int, beam_stride: int = BUILTIN_BEAM_STRIDE) -> Problem:
@@ -80,7 +99,9 @@ def data_problem(path: str | Path) -> Problem:
     spoken = tuple(held_out_sentence(syllables_to_kana(romaji_to_syllables(n))) for n in names)
     return Problem(data.grid, sigverse_fitted_sensor(data.sensor), likelihood_field_params(**SIGVERSE_LF),
                    make_noise(*SIGVERSE_NOISE), data.stream, np.asarray(data.teach_steps),
-                   np.ones(data.stream.u.shape[0], bool), spoken)
+                   np.ones(data.stream.u.shape[0], bool), spoken,
+                   tuple(jnp.float32(SIGVERSE_BEAM_SKIP[k]) for k in
+                         ("skip_distance", "min_explained", "max_skipped")))
 
 
 def sigverse_fitted_sensor(sensor: RangeSensor) -> RangeSensor:

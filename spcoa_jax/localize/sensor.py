@@ -75,6 +75,10 @@ class LikelihoodField(NamedTuple):
 
     def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
         """log p(z_t | x_t) for one scan ``z [B]`` and particles ``x [M, 3]`` → [M]."""
+        return jnp.sum(self.beam_log_likelihood(z, x), axis=1)
+
+    def beam_log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """Per-beam log p(z_tb | x_t) [M, B] (the terms :meth:`log_likelihood` sums)."""
         # Work in cell units with the scan folded into per-beam vectors (A_b, B_b) = z_b·(cos a_b,
         # sin a_b)/res, shared by all particles: an endpoint is then four multiply-adds, and the
         # [M, B] layout keeps the particle-major loop that XLA vectorizes (7x faster than [M,B,2]).
@@ -93,7 +97,43 @@ class LikelihoodField(NamedTuple):
         row = jnp.clip(ey.astype(jnp.int32), 0, h - 1)
         log_p = self.log_p_cell.reshape(-1)[row * w + col]
         is_max = z >= sensor.max_range
-        return jnp.sum(jnp.where(is_max[None, :], self.log_p_max, log_p), axis=1)
+        return jnp.where(is_max[None, :], self.log_p_max, log_p)
+
+
+class BeamSkip(NamedTuple):
+    """The likelihood field with beam skipping (as ROS amcl's ``do_beamskip``), for maps that lack
+    things the sensor sees (table tops, counters): a beam whose endpoint lies within
+    ``skip_distance`` of a mapped obstacle for fewer than ``min_explained`` of the particles is
+    taken to have hit something unmapped and is left out for every particle, instead of pulling
+    the cloud to wherever the map happens to explain it. When more than ``max_skipped`` of the
+    scan's returns would go, the filter is more likely lost than the map wrong, and every beam
+    counts (amcl's ``beam_skip_error_threshold``), so skipping cannot lock in a wrong pose.
+
+    near_log_p: [] the table's log-density at ``skip_distance``: an endpoint is near an obstacle
+      when its lookup is at least this (the table falls with distance).
+    """
+
+    field: LikelihoodField
+    near_log_p: jnp.ndarray
+    min_explained: jnp.ndarray
+    max_skipped: jnp.ndarray
+
+    def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] over the beams that are kept (max-range readings always are)."""
+        log_p = self.field.beam_log_likelihood(z, x)
+        returned = z < self.field.sensor.max_range
+        explained = jnp.mean(log_p >= self.near_log_p, axis=0)
+        skip = returned & (explained < self.min_explained)
+        lost = jnp.sum(skip) > self.max_skipped * jnp.maximum(jnp.sum(returned), 1)
+        keep = ~skip | lost
+        return jnp.sum(jnp.where(keep[None, :], log_p, 0.0), axis=1)
+
+
+def beam_skip(field: LikelihoodField, params: LikelihoodFieldParams, skip_distance: float = 0.1,
+              min_explained: float = 0.5, max_skipped: float = 0.9) -> BeamSkip:
+    """Beam skipping over ``field`` (built with ``params``), amcl's defaults for the thresholds."""
+    near, _ = likelihood_field_table(jnp.float32(skip_distance), params, field.sensor.max_range)
+    return BeamSkip(field, near, jnp.float32(min_explained), jnp.float32(max_skipped))
 
 
 def _normalized(*weights):

@@ -24,7 +24,8 @@ EOW = S
 """Dish index of end-of-word in the syllable model; as a context the same index means BOW."""
 EOS_BASE = 0.1
 """Base-measure mass of the end of an utterance (a word of its own in the bigram)."""
-_PAD = (S + 1) ** 2
+PAD_CELL = (S + 1) ** 2
+"""The spelling-model cell of padding (after a word's last syllable); it scores 0."""
 
 
 def spelling_pairs(types: np.ndarray) -> np.ndarray:
@@ -35,7 +36,7 @@ def spelling_pairs(types: np.ndarray) -> np.ndarray:
     prev = np.concatenate([np.full((w, 1), S), np.where(types >= 0, types, S)], 1)
     nxt = np.concatenate([types, np.full((w, 1), -1)], 1)
     nxt = np.where(np.arange(k + 1) == length[:, None], EOW, nxt)
-    return np.where(nxt >= 0, prev * (S + 1) + nxt, _PAD).astype(np.int64)
+    return np.where(nxt >= 0, prev * (S + 1) + nxt, PAD_CELL).astype(np.int64)
 
 
 class WordModel:
@@ -50,26 +51,34 @@ class WordModel:
         self.bigram = Restaurants(S + 1, S + 1, d=0.5, theta=1.0)
         self.unigram = Restaurants(1, S + 1, d=0.5, theta=1.0)
         self._uniform = 1.0 / (S + 1)
+        self._version = 0  # bumped whenever the spelling model (hence p0) changes
+        self._known = (-1, np.zeros(1, np.int64), np.zeros(1))  # (version, sorted types, their log p0)
 
-    def log_cells(self, cells: np.ndarray) -> np.ndarray:
-        """log p(dish | context) of spelling-model cells (flat ids; the padding cell scores 0)."""
-        real = cells < _PAD
-        h, s = np.divmod(np.where(real, cells, 0), S + 1)
+    def log_cells(self, h: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """[Z + 1] log p(s | h) of spelling-model cells (context ``h``, syllable ``s``), then a 0
+        for the padding cell."""
         u, b = self.unigram, self.bigram
         p1 = (u.c[0] - u.d * u.t[0] + (u.theta + u.d * u.t_total[0]) * self._uniform) / (u.theta + u.c_total[0])
-        flat = h * (S + 1) + s
-        p2 = ((b.c.ravel()[flat] - b.d * b.t.ravel()[flat] + (b.theta + b.d * b.t_total[h]) * p1[s])
-              / (b.theta + b.c_total[h]))
-        return np.where(real, np.log(p2), 0.0)
+        p2 = (b.c[h, s] - b.d * b.t[h, s] + (b.theta + b.d * b.t_total[h]) * p1[s]) / (b.theta + b.c_total[h])
+        out = np.zeros(h.size + 1)
+        np.log(p2, out=out[:-1])
+        return out
 
     def unigram_prob(self, w: np.ndarray, log_p0: np.ndarray) -> np.ndarray:
-        """p1(w) of word types ``w`` (EOS allowed) whose base-measure log-probabilities are ``log_p0``."""
+        """p1(w) of sorted word types ``w`` (EOS allowed) whose base-measure log-probabilities are
+        ``log_p0``; they are remembered until the spelling model changes, for ``add``."""
+        self._known = (self._version, w, log_p0)
         return self.word1.predictive(0, w, np.exp(log_p0))
 
     def log_p0(self, w: int) -> float:
         """log p0(w) at the current seating (scalar; EOS included)."""
         if w == self.W:
             return math.log(EOS_BASE)
+        version, types, known = self._known
+        if version == self._version:
+            k = int(np.searchsorted(types, w))
+            if k < types.size and types[k] == w:
+                return float(known[k])
         u, b = self.unigram, self.bigram
         lp = math.log(1.0 - EOS_BASE)
         for h, s in self._spelling(w):
@@ -96,10 +105,11 @@ class WordModel:
         """The (context, syllable) bigrams of word type ``w``'s spelling (cached)."""
         cells = self._spelled.get(w)
         if cells is None:
-            cells = self._spelled[w] = tuple(divmod(int(c), S + 1) for c in self.pairs[w] if c < _PAD)
+            cells = self._spelled[w] = tuple(divmod(int(c), S + 1) for c in self.pairs[w] if c < PAD_CELL)
         return cells
 
     def _spell(self, rng, w: int) -> None:
+        self._version += 1
         u = self.unigram
         for h, s in self._spelling(w):
             p1 = ((int(u.c[0, s]) - u.d * int(u.t[0, s]) + (u.theta + u.d * int(u.t_total[0])) * self._uniform)
@@ -111,11 +121,13 @@ class WordModel:
         """Unseat an utterance seated by ``add``."""
         for v, w in zip([self.W, *words], [*words, self.W]):
             if self.word2.remove(rng, v, w) and self.word1.remove(rng, 0, w) and w != self.W:
+                self._version += 1
                 for h, s in self._spelling(w):
                     if self.bigram.remove(rng, h, s):
                         self.unigram.remove(rng, 0, s)
 
     def resample(self, rng) -> None:
         """Resample every level's discount and strength."""
+        self._version += 1
         for r in (self.word2, self.word1, self.bigram, self.unigram):
             r.resample(rng)

@@ -9,7 +9,9 @@ recompile or waste memory. What is heavy (the forward sums over a lattice) stays
 One ``Restaurants`` holds one level of a hierarchy: ``H`` contexts (restaurants) sharing a
 discount ``d`` and strength ``theta`` (Teh 2006), over ``D`` dishes. Per-dish counts are dense
 [H, D] arrays (for vectorized look-ups) where that is small, and only the seating dictionary
-where it is not (a word bigram: one context per word type).
+where it is not (a word bigram: one context per word type); there, the served (context, dish)
+pairs also sit in flat slot arrays (``served``), so a lattice finds the bigrams it can use with
+one look-up.
 """
 
 from __future__ import annotations
@@ -28,6 +30,14 @@ class Restaurants:
         self.t_total = np.zeros(n_contexts, np.int64)
         self.tables: dict[int, dict[int, list[int]]] = {}  # context -> dish -> table sizes
         self.d, self.theta = float(d), float(theta)
+        # every served (context, dish) pair also owns a slot of these arrays, so that the pairs
+        # a lattice can use are found by one vectorized look-up, not a walk over the dictionaries
+        self._slot: dict[tuple[int, int], int] = {}
+        self._free: list[int] = []
+        self.slot_h = np.zeros(0, np.int64)
+        self.slot_w = np.zeros(0, np.int64)
+        self.slot_c = np.zeros(0, np.int64)  # 0 marks a free slot
+        self.slot_t = np.zeros(0, np.int64)
 
     def predictive(self, h, w, base):
         """p(w | h) (arrays or scalars; ``base``: the parent's p(w)), eq. of Teh 2006. Dense only."""
@@ -44,18 +54,33 @@ class Restaurants:
         """Weight of the parent in p(· | h): (theta + d T_h) / (theta + C_h)."""
         return (self.theta + self.d * self.t_total[h]) / (self.theta + self.c_total[h])
 
-    def seen(self, h: int, weight: float = 1.0):
-        """The dishes served in context ``h`` and their own part of p(w | h), (c - d t) / (theta + C)."""
-        dishes = self.tables.get(h)
-        if not dishes:
-            return [], []
-        z = weight / (self.theta + int(self.c_total[h]))
-        return list(dishes), [(sum(s) - self.d * len(s)) * z for s in dishes.values()]
+    def served(self):
+        """Every served pair: contexts [M], dishes [M] and their own part of p(w | h),
+        (c - d t) / (theta + C_h) [M]."""
+        live = np.flatnonzero(self.slot_c)
+        h = self.slot_h[live]
+        own = (self.slot_c[live] - self.d * self.slot_t[live]) / (self.theta + self.c_total[h])
+        return h, self.slot_w[live], own
+
+    def _slot_of(self, h: int, w: int) -> int:
+        slot = self._slot.get((h, w))
+        if slot is None:
+            if not self._free:
+                n = self.slot_h.size
+                grow = max(n, 64)
+                for name in ("slot_h", "slot_w", "slot_c", "slot_t"):
+                    setattr(self, name, np.concatenate([getattr(self, name), np.zeros(grow, np.int64)]))
+                self._free = list(range(n + grow - 1, n - 1, -1))
+            slot = self._slot[h, w] = self._free.pop()
+            self.slot_h[slot], self.slot_w[slot] = h, w
+        return slot
 
     def add(self, rng, h: int, w: int, base_w: float) -> bool:
         """Seat a customer for dish ``w``; True when it opened a table (the parent gets one too)."""
         sizes = self.tables.setdefault(h, {}).setdefault(w, [])
-        k = _draw(rng, [n - self.d for n in sizes], (self.theta + self.d * self.t_total[h]) * base_w)
+        k = _draw(rng, [n - self.d for n in sizes], (self.theta + self.d * self.t_total[h]) * base_w) if sizes else 0
+        slot = self._slot_of(h, w)
+        self.slot_c[slot] += 1
         self.c_total[h] += 1
         if self.c is not None:
             self.c[h, w] += 1
@@ -63,6 +88,7 @@ class Restaurants:
             sizes[k] += 1
             return False
         sizes.append(1)
+        self.slot_t[slot] += 1
         self.t_total[h] += 1
         if self.t is not None:
             self.t[h, w] += 1
@@ -74,14 +100,19 @@ class Restaurants:
         sizes = dishes[w]
         k = _draw(rng, sizes, 0.0) if len(sizes) > 1 else 0
         sizes[k] -= 1
+        slot = self._slot[h, w]
+        self.slot_c[slot] -= 1
         self.c_total[h] -= 1
         if self.c is not None:
             self.c[h, w] -= 1
         if sizes[k]:
             return False
         sizes.pop(k)
+        self.slot_t[slot] -= 1
         if not sizes:
             del dishes[w]
+            del self._slot[h, w]
+            self._free.append(slot)
             if not dishes:
                 del self.tables[h]
         self.t_total[h] -= 1
@@ -130,6 +161,11 @@ class Restaurants:
                 if c is not None:
                     c[h, w], t[h, w] = sum(sizes), len(sizes)
         assert (c_total == self.c_total).all() and (t_total == self.t_total).all()
+        h, w, own = self.served()
+        assert sorted(zip(h.tolist(), w.tolist())) == sorted((h, w) for h, d in self.tables.items() for w in d)
+        want = [(sum(self.tables[a][b]) - self.d * len(self.tables[a][b])) / (self.theta + self.c_total[a])
+                for a, b in zip(h.tolist(), w.tolist())]
+        assert np.allclose(own, want)
         if c is not None:
             assert (c == self.c).all() and (t == self.t).all()
 

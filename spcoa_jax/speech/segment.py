@@ -29,7 +29,7 @@ import numpy as np
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.lattice import Lattice, best_path, chain
-from spcoa_jax.speech.npylm import EOS_BASE, WordModel, spelling_pairs
+from spcoa_jax.speech.npylm import EOS_BASE, PAD_CELL, WordModel, spelling_pairs
 from spcoa_jax.speech.syllables import S, syllables_to_romaji
 
 METHODS = ("lattice", "nbest1", "bos")
@@ -56,8 +56,9 @@ class Candidates(NamedTuple):
     types: np.ndarray     # [Q + 1] the distinct word types among the paths (sorted), then W:
                           # as a context BOS, as a dish EOS
     inverse: np.ndarray   # [P] index of each word's type in ``types`` (Q for EOS)
-    cells: np.ndarray     # [Z] spelling-model cells the types use (plus the padding cell)
-    spelling: np.ndarray  # [Q, max_word + 1] each type's cells, as indices into ``cells``
+    cell_h: np.ndarray    # [Z] spelling-model cells the types use: context syllable (or BOW)
+    cell_s: np.ndarray    # [Z] and syllable (or EOW)
+    spelling: np.ndarray  # [Q, max_word + 1] each type's cells, as indices into them (Z: padding)
     by_type: np.ndarray   # [P] word indices sorted by ``inverse``
     type_offsets: np.ndarray  # [Q + 2] words of local type q are by_type[type_offsets[q]:…[q+1]]
     end_code: np.ndarray  # [P] sorted end * (Q + 1) + inverse of the real words
@@ -128,13 +129,16 @@ def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0
         local = np.concatenate([uinv.reshape(-1)[o], np.full(fin.size, q)])
         v, d = _viterbi(lat)
         cells, spelling = np.unique(pairs[utypes], return_inverse=True)
+        if cells.size and cells[-1] == PAD_CELL:  # the largest id: the padding cell sorts last, at Z
+            cells = cells[:-1]
+        cell_h, cell_s = np.divmod(cells, S + 1)
         by_type = np.argsort(local, kind="stable")
         real = start.size - fin.size
         code = end[:real] * (q + 1) + local[:real]
         end_order = np.argsort(code, kind="stable")
         out.append(Candidates(start, end, ac, wtype,
                               np.concatenate([[0], np.cumsum(np.bincount(end, minlength=n + 1))]),
-                              v, d, np.append(utypes, n_types), local, cells, spelling.reshape(q, max_word + 1), by_type,
+                              v, d, np.append(utypes, n_types), local, cell_h, cell_s, spelling.reshape(q, max_word + 1), by_type,
                               np.concatenate([[0], np.cumsum(np.bincount(local, minlength=q + 1))]),
                               code[end_order], end_order))
     return out, types
@@ -144,22 +148,12 @@ def _seen_pairs(model: WordModel, cand: Candidates):
     """The word bigrams of ``cand`` the model has seen, as word pairs (j, k) with end_j = start_k
     (j = -1: BOS) and their own part of p(k | j), (c - d t) / (theta + C)."""
     q = cand.types.size - 1
-    ctx = cand.types
-    busy = np.flatnonzero(model.word2.c_total[ctx] > 0)
-    v_loc, dish, delta = [], [], []
-    for v in busy.tolist():
-        ws, ds = model.word2.seen(int(ctx[v]))
-        v_loc += [v] * len(ws)
-        dish += ws
-        delta += ds
-    none = np.zeros(0, np.int64)
-    if not dish:
-        return none, none, np.zeros(0)
-    dish = np.asarray(dish)
-    pos = np.searchsorted(cand.types, dish)  # EOS = W sorts last, at q
-    w_loc = np.where(cand.types[pos] == dish, pos, -1)
-    ok = w_loc >= 0
-    v_loc, w_loc, delta = np.asarray(v_loc)[ok], w_loc[ok], np.asarray(delta)[ok]
+    h, w, own = model.word2.served()
+    # both ends must be types of this utterance (``types`` is sorted; BOS and EOS = W sort last, at q)
+    v_loc = np.minimum(np.searchsorted(cand.types, h), q)
+    w_loc = np.minimum(np.searchsorted(cand.types, w), q)
+    ok = (cand.types[v_loc] == h) & (cand.types[w_loc] == w)
+    v_loc, w_loc, delta = v_loc[ok], w_loc[ok], own[ok]
     # every word k of type w, then every word j of type v ending where k starts
     n = cand.type_offsets[w_loc + 1] - cand.type_offsets[w_loc]
     r = np.repeat(np.arange(w_loc.size), n)
@@ -191,35 +185,47 @@ def sample_words(rng, model: WordModel, cand: Candidates, beta: float = 1.0, amw
         return []
     q = cand.types.size - 1
     s, e, t = cand.start, cand.end, cand.inverse
-    phi = beta * amw * cand.viterbi - _NATS_PER_SYLLABLE * cand.depth
-    fin = e == n
-    phi = np.append(phi, np.max(phi[s[fin]] + beta * amw * cand.ac[fin]))
+    scale = beta * amw
+    fin = slice(cand.offsets[n], cand.offsets[n + 1])  # the EOS pseudo-words
+    phi = np.empty(n + 1)
+    phi[:n] = scale * cand.viterbi - _NATS_PER_SYLLABLE * cand.depth
+    phi[n] = np.max(phi[s[fin]] + scale * cand.ac[fin])
     p1, lam_ctx, lam = _factors(model, cand)
-    E = np.exp(beta * amw * cand.ac + phi[s] - phi[e])
+    E = np.exp(scale * cand.ac + phi[s] - phi[e])
+    Ep = E * p1[t]
     j, k, delta = _seen_pairs(model, cand)
     seen = np.unique(j[j >= 0])
     size = n + 1 + seen.size
+    pos_k = np.searchsorted(seen, k)
     col_j = np.where(j >= 0, n + 1 + np.searchsorted(seen, j), size)  # column ``size``: the constant 1 of BOS
-    row_k = n + 1 + np.searchsorted(seen, k)
-    k_seen = seen[np.minimum(np.searchsorted(seen, k), max(seen.size - 1, 0))] == k if seen.size else k < 0
-    row_s = n + 1 + np.arange(seen.size)
-    rows = np.concatenate([e, e[k], row_k[k_seen], row_s])
+    k_seen = seen[np.minimum(pos_k, seen.size - 1)] == k if seen.size else k < 0
+    Ed = E[k] * delta
+    rows = np.concatenate([e, e[k], n + 1 + pos_k[k_seen], np.arange(n + 1, size)])
     cols = np.concatenate([s, col_j, col_j[k_seen], s[seen]])
-    vals = np.concatenate([lam * E * p1[t], lam[k] * E[k] * delta, (E[k] * delta)[k_seen], E[seen] * p1[t[seen]]])
+    vals = np.concatenate([lam * Ep, lam[k] * Ed, Ed[k_seen], Ep[seen]])
     m = np.bincount(rows * (size + 1) + cols, weights=vals, minlength=size * (size + 1)).reshape(size, size + 1)
     b = m[:, size].copy()
     b[0] += lam_ctx[q]
     x = np.linalg.solve(np.eye(size) - m[:, :size], b)
     a_j = np.where(j >= 0, x[np.minimum(col_j, size - 1)], 1.0)
-    alpha = E * p1[t] * x[s] + np.bincount(k, weights=E[k] * delta * a_j, minlength=s.size)
+    alpha = np.maximum(Ep * x[s] + np.bincount(k, weights=Ed * a_j, minlength=s.size), 0.0)
+    # backward: the predecessor j of word w has weight lambda_j alpha_j p1(w) + alpha_j delta_jw;
+    # p1(w) is common to all j, so without a seen bigram into w the weights are lambda_j alpha_j
+    al = alpha * lam
+    into: dict[int, list[tuple[int, float]]] = {}
+    for jj, kk, dl in zip(j.tolist(), k.tolist(), delta.tolist()):
+        if jj >= 0:
+            into.setdefault(kk, []).append((jj, dl))
     out = []
-    lo, hi = cand.offsets[n], cand.offsets[n + 1]
-    w = lo + _pick(rng, alpha[lo:hi])
+    w = fin.start + _pick(rng, alpha[fin])
     while s[w] != 0:
         lo, hi = cand.offsets[s[w]], cand.offsets[s[w] + 1]
-        weights = alpha[lo:hi] * lam_ctx[t[lo:hi]] * p1[t[w]]
-        mine = (k == w) & (j >= 0)
-        np.add.at(weights, j[mine] - lo, alpha[j[mine]] * delta[mine])
+        weights = al[lo:hi]
+        pairs = into.get(int(w))
+        if pairs is not None:
+            weights = weights * p1[t[w]]
+            for jj, dl in pairs:
+                weights[jj - lo] += alpha[jj] * dl
         w = lo + _pick(rng, weights)
         out.append(w)
     out.reverse()
@@ -270,11 +276,14 @@ def _factors(model: WordModel, cand: Candidates):
     """p1 of the utterance's types and EOS [Q+1], the back-off weights lambda of its contexts
     (types and BOS) [Q+1], and lambda of each word [P] (1 for EOS, which nothing follows)."""
     log_p0 = np.empty(cand.types.size)
-    log_p0[:-1] = model.log_cells(cand.cells)[cand.spelling].sum(1) + np.log1p(-EOS_BASE)
+    log_p0[:-1] = model.log_cells(cand.cell_h, cand.cell_s)[cand.spelling].sum(1) + np.log1p(-EOS_BASE)
     log_p0[-1] = np.log(EOS_BASE)
     p1 = model.unigram_prob(cand.types, log_p0)
     lam_ctx = model.word2.backoff(cand.types)
-    return p1, lam_ctx, np.where(cand.end == cand.viterbi.size, 1.0, lam_ctx[cand.inverse])
+    lam = lam_ctx[cand.inverse]
+    n = cand.viterbi.size
+    lam[cand.offsets[n]:cand.offsets[n + 1]] = 1.0
+    return p1, lam_ctx, lam
 
 
 def _pick(rng, weights) -> int:

@@ -73,22 +73,59 @@ def concept_labels(world: layouts.World, teach_place: np.ndarray) -> np.ndarray:
 def make_trial(world_name: str, seed: int, sensor: RangeSensor | None = None,
                odometry_noise: OdometryNoise | None = None,
                scan_noise: BeamParams | None = None) -> Trial:
-    """Generate trial ``seed`` of the built-in world ``world_name`` ('room' or 'floor')."""
+    """Generate trial ``seed`` of the built-in world ``world_name`` ('room' or 'floor'): the
+    teaching run, N teachings each with a Table II sentence."""
+    k_world, k_route, k_path, k_stream, k_words = jax.random.split(jax.random.key(seed), 5)
+    world = _world(world_name, k_world)
+    route = world.route(k_route)
+    return _generate(world, route, k_path, k_stream, sensor, odometry_noise, scan_noise,
+                     lambda names: layouts.teaching_sentences(k_words, names))
+
+
+def make_test_trial(world_name: str, seed: int, trial: int, sensor: RangeSensor | None = None,
+                    odometry_noise: OdometryNoise | None = None,
+                    scan_noise: BeamParams | None = None) -> Trial:
+    """The localization test run of world ``seed`` (the paper's §V-C): one visit to each
+    (place, name) pair, hearing the held-out phrase ("ここ わ ** だ よ") there.
+
+    The robot starts where the first visit is taught, so it hears a name a few steps after a
+    uniform start (started at the room's centre, global MCL with 1,000 particles settled on one
+    mode within ~5 steps, in 7 of 10 trials a wrong one, long before the first name). The world,
+    the route and the utterance positions depend on ``seed`` only, so they are the same in
+    every ``trial``; the trial draws the odometry and scan noise.
+    """
+    k_world, k_route, k_path, k_stream, _ = jax.random.split(jax.random.key(seed), 5)
+    world = _world(world_name, k_world)
+    k_route, k_path = jax.random.fold_in(k_route, 1), jax.random.fold_in(k_path, 1)
+    visits = sum(len(names) for names in world.place_names)
+    # the route's draws (visit order, teaching positions) do not depend on the start, so the
+    # second call keeps them and only re-plans the legs from the first teaching position
+    first = world.route(k_route, visits)
+    start = first.waypoints[first.teach_waypoint[0]]
+    world = world._replace(start=np.array([start[0], start[1], world.start[2]], np.float32))
+    route = world.route(k_route, visits)
+    return _generate(world, route, k_path, jax.random.fold_in(k_stream, 1 + trial), sensor,
+                     odometry_noise, scan_noise,
+                     lambda names: [layouts.held_out_sentence(n) for n in names])
+
+
+def _world(world_name: str, key) -> layouts.World:
     if world_name not in WORLDS:
         raise ValueError(f"unknown world {world_name!r}; expected one of {sorted(WORLDS)}")
+    return WORLDS[world_name](key)
+
+
+def _generate(world, route, k_path, k_stream, sensor, odometry_noise, scan_noise,
+              sentences_of) -> Trial:
     sensor = make_sensor(**DEFAULT_SENSOR) if sensor is None else sensor
     odometry_noise = make_noise(*DEFAULT_ODOMETRY_NOISE) if odometry_noise is None else odometry_noise
     scan_noise = beam_params(**DEFAULT_SCAN_NOISE) if scan_noise is None else scan_noise
-    k_world, k_route, k_path, k_stream, k_words = jax.random.split(jax.random.key(seed), 5)
-    world = WORLDS[world_name](k_world)
-    route = world.route(k_route)
     poses, teach_steps, teach_place, teach_name = layouts.trajectory(k_path, world, route)
     stream = simulate_stream(k_stream, ray_caster(world.grid), sensor, jnp.asarray(poses[0]),
                              jnp.asarray(poses[1:]), odometry_noise, scan_noise)
     # poses[0] is the start (x0); stream step s is poses[s + 1].
     steps = np.maximum(np.asarray(teach_steps) - 1, 0).astype(np.int32)
-    names_kana = [world.names_kana[n] for n in teach_name]
-    sentences = tuple(layouts.teaching_sentences(k_words, names_kana))
+    sentences = tuple(sentences_of([world.names_kana[n] for n in teach_name]))
     return Trial(world, world.grid, sensor, odometry_noise, stream, steps,
                  np.asarray(teach_place), np.asarray(teach_name), sentences,
                  concept_labels(world, np.asarray(teach_place)))

@@ -54,6 +54,19 @@ constant before the first and after the last teaching). It is exact at teaching 
 the scans' inlier fraction at other steps from 0.26 to 0.40; the heading is the odometry
 heading. Without ``Correct_position_X_true`` it is the odometry itself.
 
+How far to trust it between teachings: the odometry's error is mostly a slowly drifting
+heading. Over each gap between consecutive teachings the true displacement is the odometry's
+turned counter-clockwise by -3.6..4.9 deg (median 0.3) up to step 2,000 and by 3..12 deg
+(median 6.9) after step 4,500, consistently from gap to gap, while its length is right (length
+ratio median 1.000). A turned path swings the correction back and forth between teachings (up to
+55 cm within 110 steps, 4,564 -> 4,675), which a linear interpolation misses. And the map lacks
+what the sensor sees at several teaching places: at the kitchen (kt/dd) the scans at the exact
+positions show a flat face 0.45 m in front of the mapped wall (the counter), at the tables a
+top over the mapped legs. A clean view pins the beam fan: the first scans face the wall at
+x = 2.5 m squarely, and r_b = D / cos(a_b) fits beams 9-58 to 0.26 cm rms (integer readings
+allow 0.29) with a 46.7 deg fan centred at -0.3 deg, Euclidean ranges (a pinhole fan, uniform
+in tan a, fits equally: 45.5 deg).
+
 Other layouts the loader accepts (detected by the files present and their column counts):
 positions as ``x, y`` / ``step, x, y`` in cm or ``x, y, sin, cos`` / ``step, x, y, sin, cos`` in
 metres; a ROS map (``map/*.yaml`` + PGM) instead of ``MAP_bm.csv``; UTF-8 or Shift-JIS (cp932)

@@ -1,0 +1,11 @@
+"""The experiment layer: a TOML config names what to run (:mod:`.config`), the pipeline runs
+one trial of the paper's method as functions (:mod:`.pipeline`), the runner sweeps trials ×
+conditions into a resumable result folder (:mod:`.runner`), and :mod:`.scale` shards the
+batched work over devices and hosts (its docstring says how to launch several hosts).
+
+    from spcoa_jax.experiments.config import load_config
+    from spcoa_jax.experiments.runner import run_experiment
+    summary = run_experiment(load_config("configs/room.toml", ["gibbs.chains=8"]), "out/room")
+
+Nothing is imported here, so ``spcoa --help`` stays fast.
+"""

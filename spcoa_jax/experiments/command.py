@@ -1,0 +1,36 @@
+"""``spcoa run CONFIG [--trials N] [--out DIR] [--set key=value ...]``: run or resume a sweep."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from spcoa_jax.experiments.config import load_config, with_value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", help="a TOML config (configs/room.toml, ...)")
+    parser.add_argument("--trials", type=int, help="override experiment.trials")
+    parser.add_argument("--out", help="result folder (default experiment.out)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a config key, e.g. gibbs.chains=256")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    parser.add_argument("--json", action="store_true", help="print the summary as one JSON line")
+
+
+def main(args: argparse.Namespace) -> int:
+    from spcoa_jax.experiments.runner import run_experiment
+
+    config = load_config(args.config, args.overrides)
+    if args.trials is not None:
+        config = with_value(config, "experiment.trials", args.trials, where="--trials")
+    out = args.out or config.experiment.out
+    try:
+        summary = run_experiment(config, out, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\nspcoa run: interrupted; rerun the same command to resume into {out}",
+              file=sys.stderr)
+        return 130
+    print(json.dumps({"out": str(out), "summary": summary}, ensure_ascii=False))
+    return 0

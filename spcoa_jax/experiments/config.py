@@ -1,0 +1,273 @@
+"""The experiment config: a typed schema read from TOML (``tomllib``), with ``--set`` overrides.
+
+A config is sections of typed keys; every key has a default, so a file names only what differs.
+Unknown sections or keys, values of the wrong type, out-of-range choices and a dataset folder
+that does not exist raise :class:`~spcoa_jax.errors.SpcoaError` naming the file and the dotted
+key. ``--set section.key=value`` parses ``value`` as a TOML value (``gibbs.chains=256``,
+``speech.methods=["lattice","bos"]``); a bare word that is not TOML is taken as a string
+(``dataset.path=/data/SIGVerseV2``).
+
+A ``[sweep]`` table maps dotted keys to lists of values: the runner runs every combination as
+its own result folder (see :mod:`spcoa_jax.experiments.runner`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from spcoa_jax.errors import SpcoaError
+
+METHODS = ("lattice", "nbest1", "bos")
+"""Word segmentation methods (speech.segment): latticelm, 1-best NPYLM, bag of syllables."""
+MODELS = ("spcoa", "dpm")
+"""Spatial-concept models: SpCoA (positions and words) and the words-only DPM baseline."""
+SOURCES = ("room", "floor", "dataset")
+POSITIONS = ("smoother", "dataset", "true")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str = "experiment"
+    seed: int = 0            # root key = PRNGKey(seed); trial t uses fold_in(root, t)
+    trials: int = 10
+    out: str = "results/experiment"
+    batch: int = 4           # trials computed together (memory stays bounded as trials grow)
+
+
+@dataclass(frozen=True)
+class World:
+    source: str = "room"     # "room" | "floor" (built-in, generated per trial) | "dataset"
+
+
+@dataclass(frozen=True)
+class Dataset:
+    path: str = ""           # SpCoDataset folder; "" = $SPCOA_DATA/SpCoDataset/SIGVerseV2
+
+
+@dataclass(frozen=True)
+class Teaching:
+    positions: str = "smoother"  # x_{T_o}: "smoother" (MCL + fixed lag), "dataset" (the file's
+                                 # Data_position_X_To), "true" (x* at the teaching steps)
+
+
+@dataclass(frozen=True)
+class Speech:
+    noise: float = 1.0       # recognizer error rates scaled by this (1 = Julius-like)
+    methods: tuple = METHODS
+    iterations: int = 100    # segmentation sweeps (lattice, nbest1)
+
+
+@dataclass(frozen=True)
+class Gibbs:
+    models: tuple = MODELS
+    chains: int = 16
+    iterations: int = 100
+    anneal: int = 0
+    select: str = "joint"    # chain selection: "joint" | "likelihood" | "mi"
+    words: str = "mi"        # SpCoA word weighting: "mi" | "all"
+    L: int = 50
+    K: int = 50
+    alpha: float = 1.5
+    gamma: float = 8.0
+    beta0: float = 0.5
+    kappa0: float = 0.001
+    V0: float = 0.1          # V0 = diag(V0, V0) m² (the paper's 1000 cm²)
+    nu0: float = 2.0
+
+
+@dataclass(frozen=True)
+class MCL:
+    particles: int = 1000
+    lag: int = 100           # fixed-lag smoother lag for the teaching positions
+    resampler: str = "systematic"
+    ess_threshold: float = 0.5
+    global_start: bool = True    # the test run starts uniform over free space (§V-E)
+    max_vocab: int = 512     # words of Θ padded to this so every run has one shape
+
+
+@dataclass(frozen=True)
+class Distributed:
+    num_processes: int = 1   # > 1: jax.distributed.initialize (see experiments/__init__.py)
+    coordinator: str = ""    # host:port of process 0
+    process_id: int = -1     # -1: from the environment (e.g. SLURM)
+
+
+@dataclass(frozen=True)
+class Config:
+    experiment: Experiment = field(default_factory=Experiment)
+    world: World = field(default_factory=World)
+    dataset: Dataset = field(default_factory=Dataset)
+    teaching: Teaching = field(default_factory=Teaching)
+    speech: Speech = field(default_factory=Speech)
+    gibbs: Gibbs = field(default_factory=Gibbs)
+    mcl: MCL = field(default_factory=MCL)
+    distributed: Distributed = field(default_factory=Distributed)
+    sweep: tuple = ()        # ((dotted key, (values...)), ...)
+
+
+_CHOICES = {
+    "world.source": SOURCES, "teaching.positions": POSITIONS,
+    "speech.methods": METHODS, "gibbs.models": MODELS,
+    "gibbs.select": ("joint", "likelihood", "mi"), "gibbs.words": ("mi", "all"),
+    "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
+}
+_POSITIVE = {"experiment.trials", "experiment.batch", "speech.iterations", "gibbs.chains",
+             "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles", "mcl.max_vocab",
+             "distributed.num_processes", "gibbs.alpha", "gibbs.gamma", "gibbs.beta0",
+             "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
+_NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "mcl.lag", "mcl.ess_threshold"}
+
+
+_SECTIONS = {"experiment": Experiment, "world": World, "dataset": Dataset, "teaching": Teaching,
+             "speech": Speech, "gibbs": Gibbs, "mcl": MCL, "distributed": Distributed}
+
+
+def _check_value(dotted: str, value: Any, default: Any, where) -> Any:
+    """``value`` converted to the type of ``default``, or SpcoaError naming the key."""
+    expected = type(default)
+    if expected is tuple:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise SpcoaError(f"expected a list of strings, got {value!r}", path=where, key=dotted)
+        value = tuple(value)
+        choices = _CHOICES.get(dotted)
+        bad = [v for v in value if choices and v not in choices]
+        if bad or not value or len(set(value)) != len(value):
+            raise SpcoaError(f"expected distinct values from {list(choices)}, got {list(value)}",
+                             path=where, key=dotted)
+        return value
+    if expected is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if type(value) is not expected:
+        raise SpcoaError(f"expected {expected.__name__}, got {type(value).__name__} {value!r}",
+                         path=where, key=dotted)
+    if dotted in _CHOICES and value not in _CHOICES[dotted]:
+        raise SpcoaError(f"expected one of {list(_CHOICES[dotted])}, got {value!r}",
+                         path=where, key=dotted)
+    if dotted in _POSITIVE and value <= 0:
+        raise SpcoaError(f"expected a value > 0, got {value!r}", path=where, key=dotted)
+    if dotted in _NON_NEGATIVE and value < 0:
+        raise SpcoaError(f"expected a value >= 0, got {value!r}", path=where, key=dotted)
+    return value
+
+
+def _default_of(dotted: str, where):
+    section, _, key = dotted.partition(".")
+    if section not in _SECTIONS or not key:
+        raise SpcoaError(f"unknown key; expected section.key with a section from "
+                         f"{sorted(_SECTIONS)}", path=where, key=dotted)
+    defaults = _SECTIONS[section]()
+    if key not in {f.name for f in dataclasses.fields(defaults)}:
+        raise SpcoaError(f"unknown key; [{section}] has "
+                         f"{[f.name for f in dataclasses.fields(defaults)]}", path=where, key=dotted)
+    return getattr(defaults, key)
+
+
+def from_dict(raw: dict, where=None) -> Config:
+    """A Config from a nested dict (a parsed TOML file), checking every key and type."""
+    sections = {}
+    for name, table in raw.items():
+        if name == "sweep":
+            continue
+        if name not in _SECTIONS:
+            raise SpcoaError(f"unknown section; expected one of {sorted(_SECTIONS) + ['sweep']}",
+                             path=where, key=name)
+        if not isinstance(table, dict):
+            raise SpcoaError("expected a table", path=where, key=name)
+        values = {k: _check_value(f"{name}.{k}", v, _default_of(f"{name}.{k}", where), where)
+                  for k, v in table.items()}
+        sections[name] = _SECTIONS[name](**values)
+    sweep = raw.get("sweep", {})
+    if not isinstance(sweep, dict):
+        raise SpcoaError("expected a table of dotted keys to lists of values", path=where,
+                         key="sweep")
+    points = []
+    for dotted, values in _flatten(sweep):
+        default = _default_of(dotted, where)
+        if not isinstance(values, list) or not values:
+            raise SpcoaError("expected a non-empty list of values to sweep", path=where,
+                             key=f"sweep.{dotted}")
+        points.append((dotted, tuple(_check_value(dotted, v, default, where) for v in values)))
+    config = Config(**sections, sweep=tuple(points))
+    return _check_dataset(config, where)
+
+
+def _flatten(table: dict, prefix: str = ""):
+    for k, v in table.items():
+        if isinstance(v, dict):
+            yield from _flatten(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+def _check_dataset(config: Config, where) -> Config:
+    if config.world.source != "dataset":
+        if config.teaching.positions == "dataset":
+            raise SpcoaError("'dataset' positions need world.source = \"dataset\"", path=where,
+                             key="teaching.positions")
+        return config
+    from spcoa_jax.data import sigverse_v2
+
+    path = Path(config.dataset.path) if config.dataset.path else sigverse_v2()
+    if not path.is_dir():
+        raise SpcoaError(f"the dataset folder {path} does not exist (give it with "
+                         f"--set dataset.path=... or SPCOA_DATA)", path=where, key="dataset.path")
+    return config
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``section.key=value`` → (dotted key, value parsed as TOML, else the raw string)."""
+    dotted, sep, value = text.partition("=")
+    if not sep or not dotted.strip():
+        raise SpcoaError(f"expected section.key=value, got {text!r}", path="--set")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return dotted.strip(), parsed
+
+
+def load_config(path, overrides: list[str] = ()) -> Config:
+    """Read ``path`` (TOML), apply ``--set`` overrides (each checked like a file key)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            raw = tomllib.load(f)
+    except OSError as err:
+        raise SpcoaError(f"cannot read the config ({err.strerror})", path=path) from err
+    except tomllib.TOMLDecodeError as err:
+        raise SpcoaError(f"expected TOML ({err})", path=path) from err
+    config = from_dict(raw, path)
+    for text in overrides:
+        dotted, value = parse_override(text)
+        config = with_value(config, dotted, value, where="--set")
+    return config
+
+
+def with_value(config: Config, dotted: str, value, where=None) -> Config:
+    """The config with one dotted key replaced (type-checked)."""
+    checked = _check_value(dotted, value, _default_of(dotted, where), where)
+    section, _, key = dotted.partition(".")
+    updated = dataclasses.replace(getattr(config, section), **{key: checked})
+    return _check_dataset(dataclasses.replace(config, **{section: updated}), where)
+
+
+def to_dict(config: Config) -> dict:
+    """The resolved config as a nested dict (JSON-ready: tuples become lists)."""
+    out = {}
+    for name in _SECTIONS:
+        out[name] = {k: list(v) if isinstance(v, tuple) else v
+                     for k, v in dataclasses.asdict(getattr(config, name)).items()}
+    if config.sweep:
+        out["sweep"] = {k: list(v) for k, v in config.sweep}
+    return out
+
+
+def dataset_folder(config: Config) -> Path:
+    """The dataset folder the config names (``dataset.path`` or the SIGVerseV2 default)."""
+    from spcoa_jax.data import sigverse_v2
+
+    return Path(config.dataset.path) if config.dataset.path else sigverse_v2()

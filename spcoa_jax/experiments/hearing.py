@@ -1,0 +1,83 @@
+"""Speech in one trial: the teaching sentences recognized once and segmented per method, and
+the held-out test utterances recognized and read with each method's learned words.
+
+Also holds the stage numbers every part of a trial folds into the trial's key.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from spcoa_jax.experiments.config import METHODS
+from spcoa_jax.speech.lattice import best_path
+from spcoa_jax.speech.par import par_batch
+from spcoa_jax.speech.recognizer import channel, recognize
+from spcoa_jax.speech.segment import Segmentation, segment
+from spcoa_jax.speech.syllables import kana_to_syllables, romaji_to_syllables
+
+# Stage numbers folded into a trial's key.
+WORLD, SMOOTH, RECOGNIZE, SEGMENT, FIT, HEAR, LOCALIZE = range(7)
+
+UNKNOWN_LOG_P = float(np.log(1e-4))
+"""Log-probability of a heard syllable that no learned word covers (it is skipped)."""
+
+
+class Heard(NamedTuple):
+    """One (trial, method) of speech: the learning corpus and the test utterances' words."""
+
+    segmentation: Segmentation
+    word_syllables: list             # per vocabulary entry, its syllables
+    par_sentence: float
+    test_words: tuple                # per test utterance, its learned words (romaji, spaced)
+    seconds: float
+
+
+def parse_words(syllables, word_syllables, counts) -> list[int]:
+    """The most probable split of a syllable string into learned words (a unigram over their
+    corpus counts; a syllable no word covers is skipped at :data:`UNKNOWN_LOG_P`): the
+    recognizer with the learned word dictionary, as the paper's test-time recognition."""
+    log_p = np.log(np.maximum(counts, 1e-12) / max(float(np.sum(counts)), 1e-12))
+    index = {w: j for j, w in enumerate(word_syllables) if counts[j] > 0}
+    longest = max((len(w) for w in index), default=1)
+    n = len(syllables)
+    best = np.full(n + 1, -np.inf)
+    best[0] = 0.0
+    back: list[tuple[int, int]] = [(0, -1)] * (n + 1)
+    for end in range(1, n + 1):
+        best[end], back[end] = best[end - 1] + UNKNOWN_LOG_P, (end - 1, -1)
+        for start in range(max(0, end - longest), end):
+            j = index.get(tuple(syllables[start:end]))
+            if j is not None and best[start] + log_p[j] > best[end]:
+                best[end], back[end] = best[start] + log_p[j], (start, j)
+    words, end = [], n
+    while end > 0:
+        end, j = back[end]
+        if j >= 0:
+            words.append(j)
+    return words[::-1]
+
+
+def hear(config, key, inp, methods) -> dict[str, Heard]:
+    """Recognize the trial's sentences once, segment them per method (shared by SpCoA and DPM),
+    and recognize the test utterances, read with each method's learned words."""
+    ch = channel(config.speech.noise)
+    spoken = [[s for w in ws for s in w] for ws in inp.reference]
+    lattices = recognize(jax.random.fold_in(key, RECOGNIZE), spoken, ch).lattices
+    test = [kana_to_syllables("".join(s.split())) for s in inp.problem.test_sentences]
+    test_best = [best_path(l) for l in recognize(jax.random.fold_in(key, HEAR), test, ch).lattices]
+    out = {}
+    for method in methods:
+        start = time.perf_counter()
+        k_seg = jax.random.fold_in(jax.random.fold_in(key, SEGMENT), METHODS.index(method))
+        seg = segment(k_seg, lattices, method=method, iterations=config.speech.iterations)
+        syllables = [tuple(romaji_to_syllables(v)) for v in seg.vocab]
+        par = float(par_batch(inp.reference, seg.words).mean())
+        counts = np.asarray(seg.O).sum(0)
+        words = tuple(" ".join(seg.vocab[j] for j in parse_words(b, syllables, counts))
+                      for b in test_best)
+        out[method] = Heard(seg, syllables, par, words, time.perf_counter() - start)
+    return out

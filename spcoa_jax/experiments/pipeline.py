@@ -1,0 +1,321 @@
+"""One trial of the paper's pipeline, as functions the runner composes:
+
+stream → MCL with fixed-lag smoothing → teaching positions x_{T_o};
+sentences → simulated recognizer → segmentation (lattice | nbest1 | bos) → O_{T_o};
+(x, O) → blocked Gibbs (SpCoA) or the words-only DPM → Θ, C_t, i_t → ARI, PAR;
+the held-out test utterances → recognizer → the learned words → concept-aided MCL (global
+start) against plain MCL → e_t, EAR.
+
+Trial t's key is ``fold_in(root, t)``; every stage folds in a fixed stage number, and every
+condition its index in :data:`~spcoa_jax.experiments.config.METHODS` ×
+:data:`~spcoa_jax.experiments.config.MODELS`, so a condition's numbers do not depend on which
+other conditions or trials run beside it (what makes resuming and sharding exact).
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from kernels.contingency import ari
+from spcoa_jax.concepts.command import Teaching, place_name_par
+from spcoa_jax.concepts.dpm import fit_dpm
+from spcoa_jax.concepts.fit import FitResult, fit, selected_state
+from spcoa_jax.concepts.hyper import Hyper, Theta
+from spcoa_jax.errors import SpcoaError
+from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
+from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
+from spcoa_jax.localize.command import localize
+from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
+from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
+from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
+                                        data_problem, sensor_model)
+from spcoa_jax.localize.sensor import likelihood_field, likelihood_field_params
+from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words
+
+
+VOCAB_BUCKET = 64
+"""The Gibbs sampler sees the vocabulary padded with never-heard words to a multiple of this:
+it compiles once per shape, and every (trial, method) discovers a different number of words.
+A padded word is like any unseen word (it holds only the prior β0); Θ is cut back to the
+discovered words after sampling."""
+PAD_LOG_W = -1e30
+"""log W of the padding words: finite, so 0 · log W = 0 for words never heard."""
+
+
+class TrialInput(NamedTuple):
+    """Trial t before learning: its teaching data (``teaching.x`` = the truth, replaced by the
+    estimated positions), the reference words and the stream of its test run."""
+
+    teaching: Teaching
+    reference: list                  # per sentence, the words as syllable tuples
+    problem: Problem
+    x_true: np.ndarray               # [N, 2] true teaching positions
+    dataset_x: np.ndarray | None     # [N, 2] the dataset's own x_{T_o} (SpCoDataset only)
+
+
+class Learned(NamedTuple):
+    """One (trial, method, model) after Gibbs: the selected chain and its metrics."""
+
+    fit: FitResult
+    theta: Theta                     # the selected chain's Θ over the discovered words
+    C: np.ndarray
+    i: np.ndarray
+    word_weights: np.ndarray         # [V] the weights the words' counts were fitted with
+    metrics: dict
+    seconds: float
+
+
+def trial_key(config: Config, trial: int):
+    return jax.random.fold_in(jax.random.key(config.experiment.seed), trial)
+
+
+def hyper_of(config: Config) -> Hyper:
+    g = config.gibbs
+    return Hyper(L=g.L, K=g.K, alpha=g.alpha, gamma=g.gamma, beta0=g.beta0, kappa0=g.kappa0,
+                 V0=((g.V0, 0.0), (0.0, g.V0)), nu0=g.nu0)
+
+
+def _names_of(groups) -> tuple:
+    """Per label, the distinct names as syllable tuples."""
+    return tuple(tuple(dict.fromkeys(tuple(romaji_to_syllables(n)) for n in g)) for g in groups)
+
+
+class DatasetSource:
+    """A SpCoDataset folder, loaded once: every trial shares its stream and sentences."""
+
+    def __init__(self, folder: Path):
+        from spcoa_jax.world.spcodataset import load_spcodataset
+
+        self.data = load_spcodataset(folder)
+        self.problem = data_problem(folder)
+        self.folder = folder
+
+    def trial(self) -> TrialInput:
+        d = self.data
+        labels = np.asarray(d.labels)
+        places = (np.unique(np.asarray(d.place_codes), return_inverse=True)[1].astype(np.int32)
+                  if d.place_codes is not None else labels)
+        x_true = np.asarray(d.x_true if d.x_true is not None else d.x, np.float32)
+        teaching = Teaching(x_true, d.sentences, labels, places, _names_of(d.place_names))
+        reference = [sentence_to_words(s, path=self.folder) for s in d.sentences]
+        return TrialInput(teaching, reference, self.problem, x_true, np.asarray(d.x, np.float32))
+
+
+def world_trial(source: str, key) -> TrialInput:
+    """A generated trial of a built-in world (its seed drawn from the trial's key)."""
+    from spcoa_jax.world.layouts import held_out_sentence
+    from spcoa_jax.world.scenario import make_trial
+
+    seed = int(jax.random.randint(jax.random.fold_in(key, WORLD), (), 0, 2**31 - 1))
+    trial = make_trial(source, seed)
+    labels = np.asarray(trial.labels)
+    groups: list[list[str]] = [[] for _ in range(int(labels.max()) + 1)]
+    for place, label in zip(np.asarray(trial.teach_place), labels):
+        groups[label] += trial.world.place_names[place]
+    x_true = np.asarray(trial.stream.x_true)[trial.teach_steps, :2].astype(np.float32)
+    teaching = Teaching(x_true, trial.sentences, labels, np.asarray(trial.teach_place),
+                        _names_of(groups))
+    # The same problem as localize.problem.world_problem, built from this trial instead of
+    # generating it a second time.
+    stride = BUILTIN_BEAM_STRIDE
+    problem = Problem(trial.grid, trial.sensor._replace(angles=trial.sensor.angles[::stride]),
+                      likelihood_field_params(**BUILTIN_LF), trial.odometry_noise,
+                      trial.stream._replace(z=trial.stream.z[:, ::stride]), trial.teach_steps,
+                      np.ones(trial.stream.u.shape[0], bool),
+                      tuple(held_out_sentence(trial.world.names_kana[n]) for n in trial.teach_name))
+    return TrialInput(teaching, [sentence_to_words(s) for s in trial.sentences], problem, x_true,
+                      None)
+
+
+def make_source(config: Config):
+    """A callable trial → TrialInput for the config's world or dataset."""
+    if config.world.source == "dataset":
+        source = DatasetSource(dataset_folder(config))
+        return lambda trial: source.trial()
+    return lambda trial: world_trial(config.world.source, trial_key(config, trial))
+
+
+def mcl_config(config: Config, lag: int = 0) -> MCLConfig:
+    return MCLConfig(resampler=config.mcl.resampler, ess_threshold=config.mcl.ess_threshold,
+                     lag=lag)
+
+
+@partial(jax.jit, static_argnames=("num_particles", "config"))
+def smoothed_path(key, problem: Problem, *, num_particles: int, config: MCLConfig):
+    """[T, 3] fixed-lag smoothed poses of MCL tracking from the known start (the teaching run)."""
+    model = sensor_model(problem)  # with the problem's beam skipping, if it has one (tracking)
+    _, trace = mcl(key, particles_at(problem.stream.x0, num_particles), problem.stream.u,
+                   problem.stream.z, model, problem.noise, config)
+    return trace.smoothed
+
+
+def teaching_positions(config: Config, trials: list[int], inputs: list[TrialInput]) -> list:
+    """x_{T_o} [N, 2] per trial as ``teaching.positions`` says; the smoother runs the batch's
+    trials as one sharded ``vmap``."""
+    how = config.teaching.positions
+    if how == "true":
+        return [i.x_true for i in inputs]
+    if how == "dataset":
+        return [i.dataset_x for i in inputs]
+    from spcoa_jax.experiments.scale import run_sharded
+    from spcoa_jax.localize.problem import stack
+
+    batch = stack([i.problem for i in inputs])
+    keys = [jax.random.fold_in(trial_key(config, t), SMOOTH) for t in trials]
+    run = partial(smoothed_path, num_particles=config.mcl.particles,
+                  config=mcl_config(config, config.mcl.lag))
+    paths = run_sharded(jax.vmap(run), jnp.stack(keys), arrays_only(batch))
+    return [np.asarray(p)[i.problem.teach_steps, :2].astype(np.float32)
+            for p, i in zip(paths, inputs)]
+
+
+def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
+          model: str) -> Learned:
+    """Gibbs for one condition: SpCoA on (x, O) or the DPM on O alone; ARI of C and i against
+    the labels and places, and for SpCoA the PAR of the name it says at each place."""
+    start = time.perf_counter()
+    g, hyper = config.gibbs, hyper_of(config)
+    k = jax.random.fold_in(jax.random.fold_in(key, FIT),
+                           METHODS.index(method) * len(MODELS) + MODELS.index(model))
+    O = np.asarray(heard.segmentation.O, np.float32)
+    V = O.shape[1]
+    O = np.pad(O, ((0, 0), (0, -V % VOCAB_BUCKET)))
+    if model == "dpm":
+        r = fit_dpm(k, O, hyper, chains=g.chains, iterations=g.iterations, select=g.select)
+    else:
+        r = fit(k, jnp.asarray(x), O, hyper, chains=g.chains, iterations=g.iterations,
+                anneal=g.anneal, select=g.select, words=g.words)
+    s = selected_state(r)
+    t = inp.teaching
+    metrics = {"ARI_C": float(ari(s.C, jnp.asarray(t.labels), hyper.L, int(t.labels.max()) + 1)),
+               "PAR_sentence": heard.par_sentence}
+    # The padding words hold only the prior β0: cut them off before anything reads W (the best
+    # word of a place must be a real word).
+    theta = s.theta._replace(log_W=s.theta.log_W[:, :V])
+    if model == "spcoa":  # the DPM has no position distributions, hence no i_t and no names
+        metrics["ARI_i"] = float(ari(s.i, jnp.asarray(t.places), hyper.K, int(t.places.max()) + 1))
+        metrics["PAR_name"] = float(np.mean(place_name_par(theta, t._replace(x=np.asarray(x)),
+                                                           heard.word_syllables)))
+    return Learned(r, theta, np.asarray(s.C), np.asarray(s.i),
+                   np.asarray(r.word_weights)[:V], metrics,
+                   heard.seconds + time.perf_counter() - start)
+
+
+def neutral_theta(config: Config) -> Theta:
+    """A valid Θ that plain MCL carries with no utterance heard (so every run has one shape)."""
+    L, K, V = config.gibbs.L, config.gibbs.K, config.mcl.max_vocab
+    return Theta(jnp.full((L, V), -np.log(V), jnp.float32), jnp.zeros((K, 2), jnp.float32),
+                 jnp.broadcast_to(jnp.eye(2, dtype=jnp.float32), (K, 2, 2)),
+                 jnp.full((L, K), -np.log(K), jnp.float32), jnp.full((L,), -np.log(L), jnp.float32))
+
+
+def padded_theta(config: Config, theta: Theta, where: str) -> Theta:
+    """Θ with log W padded to ``mcl.max_vocab`` words."""
+    V = theta.log_W.shape[1]
+    if V > config.mcl.max_vocab:
+        raise SpcoaError(f"{where} learned {V} words, more than mcl.max_vocab = "
+                         f"{config.mcl.max_vocab}; raise it", key="mcl.max_vocab")
+    log_W = jnp.pad(jnp.asarray(theta.log_W), ((0, 0), (0, config.mcl.max_vocab - V)),
+                    constant_values=PAD_LOG_W)
+    return jax.tree.map(jnp.asarray, theta._replace(log_W=log_W))
+
+
+def test_utterances(config: Config, problem: Problem, words=None, vocab=(),
+                    word_weights=None) -> Utterances:
+    """The test run's hook data: the learned words heard at the teaching steps (none for plain
+    MCL), over the padded vocabulary."""
+    steps, V = problem.stream.u.shape[0], config.mcl.max_vocab
+    if words is None:
+        return Utterances(jnp.zeros(steps, bool), jnp.zeros((steps, V), jnp.float32))
+    pad = V - len(vocab)
+    vocab = tuple(vocab) + tuple(f"<pad{j}>" for j in range(pad))
+    weights = np.concatenate([np.asarray(word_weights, np.float32), np.zeros(pad, np.float32)])
+    return utterances(steps, problem.teach_steps, words, vocab, weights)
+
+
+class Run(NamedTuple):
+    """One test run of MCL: plain (``theta`` neutral, nothing heard) or concept-aided."""
+
+    trial: int
+    name: str                        # "mcl_baseline" or "<method>_spcoa"
+    problem: Problem
+    theta: Theta
+    spoken: Utterances
+
+
+def run_key(config: Config, run: Run):
+    """Every test run of a trial starts from the same key: the conditions differ only in Θ."""
+    return jax.random.fold_in(trial_key(config, run.trial), LOCALIZE)
+
+
+@partial(jax.jit, static_argnames=("num_particles", "config", "global_start"))
+def utterance_particles(key, problem: Problem, theta, spoken: Utterances, step, *,
+                        num_particles: int, config: MCLConfig, global_start: bool):
+    """Fig. 11: the particles of the concept-aided run just before and just after the utterance
+    at ``step``. The stream (cut to a window holding ``step``) turns into steps that change
+    nothing after step − 1 and after ``step``; with the run's own key this is exactly the
+    state of :func:`~spcoa_jax.localize.command.localize` at those steps."""
+    k_init, k_run = jax.random.split(key)
+    if global_start:
+        start = particles_uniform(k_init, problem.grid, num_particles)
+    else:
+        start = particles_at(problem.stream.x0, num_particles)
+    model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
+    t = jnp.arange(problem.stream.u.shape[0])
+
+    def upto(last):
+        live = t <= last
+        u = jnp.where(live[:, None], problem.stream.u, 0.0)
+        z = jnp.where(live[:, None], problem.stream.z, problem.sensor.max_range)
+        final, _ = mcl(k_run, start, u, z, model, problem.noise, config,
+                       extra=concept_log_likelihood, extra_params=theta,
+                       extra_data=spoken._replace(heard=spoken.heard & live))
+        return final
+
+    return upto(step - 1), upto(step)
+
+
+def localization_batch(config: Config, runs: list[Run]):
+    """Errors [R, T] of every run (one sharded ``vmap``) and, per concept-aided run, the
+    particles around its first utterance."""
+    from spcoa_jax.experiments.scale import run_sharded
+    from spcoa_jax.localize.problem import stack
+
+    batch = arrays_only(stack([r.problem for r in runs]))
+    steps = batch.stream.u.shape[1]
+    keys = jnp.stack([run_key(config, r) for r in runs])
+    thetas = jax.tree.map(lambda *xs: jnp.stack(xs), *[r.theta for r in runs])
+    spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *[_pad_steps(r.spoken, steps) for r in runs])
+    static = dict(num_particles=config.mcl.particles, config=mcl_config(config),
+                  global_start=config.mcl.global_start)
+    err, _ = run_sharded(jax.vmap(partial(localize, **static)), keys, batch, thetas, spoken)
+    aided = [k for k, r in enumerate(runs) if r.name != "mcl_baseline"]
+    particles = {}
+    if aided:
+        first = np.array([int(runs[k].problem.teach_steps[0]) for k in aided])
+        window = min(steps, -(-int(first.max() + 1) // 256) * 256)
+        cut = jax.tree.map(lambda a: a[np.array(aided)], batch)
+        cut = cut._replace(stream=cut.stream._replace(u=cut.stream.u[:, :window],
+                                                      z=cut.stream.z[:, :window],
+                                                      x_true=cut.stream.x_true[:, :window]))
+        sub_spoken = jax.tree.map(lambda a: a[np.array(aided), :window], spoken)
+        sub_theta = jax.tree.map(lambda a: a[np.array(aided)], thetas)
+        before, after = run_sharded(jax.vmap(partial(utterance_particles, **static)),
+                                    keys[np.array(aided)], cut, sub_theta, sub_spoken,
+                                    jnp.asarray(first))
+        for j, k in enumerate(aided):
+            particles[k] = (jax.tree.map(lambda a: np.asarray(a[j]), before),
+                            jax.tree.map(lambda a: np.asarray(a[j]), after), int(first[j]))
+    return np.asarray(err), particles
+
+
+def _pad_steps(spoken: Utterances, steps: int) -> Utterances:
+    extra = steps - spoken.heard.shape[0]
+    return Utterances(jnp.pad(spoken.heard, (0, extra)), jnp.pad(spoken.O, ((0, extra), (0, 0))))

@@ -1,0 +1,70 @@
+"""Scale-out: the leading run/trial axis of batched work sharded over every device, and
+``jax.distributed`` for several hosts.
+
+One host: nothing to do; ``jax.devices()`` are all used (set
+``XLA_FLAGS=--xla_force_host_platform_device_count=N`` to split a CPU into N devices).
+
+Several hosts: start the same command on every host, with the same config and output folder on
+a shared file system, and tell each its place::
+
+    spcoa run configs/sigverse_v2.toml --out /shared/run \\
+        --set distributed.num_processes=4 --set distributed.coordinator=host0:1234 \\
+        --set distributed.process_id=$RANK
+
+(``process_id = -1`` lets JAX read it from a cluster environment such as SLURM.) Every process
+runs the same program: batched arrays are sharded over the devices of all hosts, host work
+(speech segmentation) is repeated on each, and only process 0 writes the result folder.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from spcoa_jax.experiments.config import Config
+
+_initialized = False
+
+
+def initialize(config: Config) -> None:
+    """``jax.distributed.initialize`` once, when the config asks for several processes."""
+    global _initialized
+    d = config.distributed
+    if d.num_processes == 1 or _initialized:
+        return
+    kwargs = {"num_processes": d.num_processes}
+    if d.coordinator:
+        kwargs["coordinator_address"] = d.coordinator
+    if d.process_id >= 0:
+        kwargs["process_id"] = d.process_id
+    jax.distributed.initialize(**kwargs)
+    _initialized = True
+
+
+def is_writer() -> bool:
+    """Only process 0 writes results."""
+    return jax.process_index() == 0
+
+
+def run_sharded(fn, *args):
+    """``fn(*args)`` with every leaf's leading axis sharded over all devices (padded with copies
+    of the last row to a multiple of the device count); the result on the host as numpy, the
+    padding dropped. Each row is computed independently, so the numbers do not depend on the
+    number of devices."""
+    leaves = jax.tree.leaves(args)
+    n = leaves[0].shape[0]
+    devices = jax.devices()
+    extra = -n % len(devices)
+    args = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], extra, 0)]) if extra
+                        else jnp.asarray(a), args)
+    if len(devices) > 1:
+        sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
+        args = jax.device_put(args, sharding)
+    out = fn(*args)
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        out = multihost_utils.process_allgather(out, tiled=True)
+    return jax.tree.map(lambda a: np.asarray(a)[:n], out)
