@@ -51,20 +51,19 @@ def test_log_dirichlet_tiny_concentration_stays_finite():
     np.testing.assert_allclose(np.exp(jax.scipy.special.logsumexp(lp, axis=1)), 1.0, atol=1e-5)
 
 
-def test_categorical_matches_probabilities_and_skips_zero_weights():
-    p = np.array([0.0, 0.1, 0.0, 0.25, 0.6, 0.05, 0.0])
-    logits = jnp.log(jnp.asarray(p, jnp.float32))
-    draws = np.asarray(samplers.categorical(jax.random.key(5), jnp.tile(logits, (N, 1))))
-    counts = np.bincount(draws, minlength=len(p))
-    assert counts[p == 0].sum() == 0
-    assert stats.chisquare(counts[p > 0], N * p[p > 0]).pvalue > P_MIN
+def _outcomes(size, where, probs):
+    p = np.zeros(size)
+    p[where] = probs
+    return p
 
 
-def test_categorical_many_outcomes_uses_cumsum_path():
-    p = np.zeros(100)
-    p[[3, 50, 99]] = [0.2, 0.5, 0.3]
+@pytest.mark.parametrize("p, seed", [
+    (_outcomes(7, [1, 3, 4, 5], [0.1, 0.25, 0.6, 0.05]), 5),  # the unrolled running-sum path
+    (_outcomes(100, [3, 50, 99], [0.2, 0.5, 0.3]), 13),       # more than 64 outcomes: cumsum path
+])
+def test_categorical_matches_probabilities_and_skips_zero_weights(p, seed):
     logits = jnp.log(jnp.asarray(p, jnp.float32))
-    draws = np.asarray(samplers.categorical(jax.random.key(13), jnp.tile(logits, (N, 1))))
+    draws = np.asarray(samplers.categorical(jax.random.key(seed), jnp.tile(logits, (N, 1))))
     counts = np.bincount(draws, minlength=len(p))
     assert counts[p == 0].sum() == 0
     assert stats.chisquare(counts[p > 0], N * p[p > 0]).pvalue > P_MIN
