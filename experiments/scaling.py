@@ -4,7 +4,8 @@
 
 Each row is one ``spcoa bench NAME --json`` run (compilation excluded by the benchmark itself);
 a fresh process per point keeps one size's compiled code and memory from colouring the next.
-``--quick`` runs the small end of each sweep only (a smoke test of the script).
+``--quick`` runs the small end of each sweep only (a smoke test of the script); ``--only
+gibbs:N segment:utterances`` runs only the named sweeps.
 """
 
 from __future__ import annotations
@@ -39,10 +40,14 @@ def bench(name: str, options: list[str]) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only the smallest two sizes")
+    parser.add_argument("--only", nargs="+", metavar="BENCH:OPTION", default=None,
+                        help="run only these sweeps, e.g. gibbs:N segment:utterances")
     args = parser.parse_args()
     print("| benchmark | size | throughput | seconds | device |")
     print("| --- | --- | --- | --- | --- |")
     for name, option, sizes, key, unit, extra in SWEEPS:
+        if args.only is not None and f"{name}:{option[2:]}" not in args.only:
+            continue
         for size in sizes[:2] if args.quick else sizes:
             r = bench(name, [option, str(size), *extra])
             print(f"| {name} | {option[2:]} {size:,} | {r[key]:.3g} {unit} | "

@@ -94,3 +94,38 @@ def test_store_round_trip_and_errors(tmp_path):
         load_theta(tmp_path)
     with pytest.raises(SpcoaError, match="theta"):
         load_theta(tmp_path / "missing")
+
+
+def test_sample_x_given_O_draws_eq23s_mixture():
+    """p(x | O_t, Θ) ∝ Σ_l π_l p(O_t | W_l) Σ_k φ_lk N(x | μ_k, Σ_k) on two well-separated
+    components: the share of draws at each and their means and covariances match the closed
+    form, within 4 standard errors of n = 20,000 draws."""
+    W = np.array([[0.7, 0.2, 0.1], [0.1, 0.3, 0.6]])
+    phi = np.array([[0.9, 0.1], [0.2, 0.8]])
+    pi_ = np.array([0.4, 0.6])
+    mu = np.array([[0.0, 0.0], [10.0, 5.0]])
+    Sigma = np.array([[[0.09, 0.03], [0.03, 0.04]], [[0.25, -0.1], [-0.1, 0.16]]])
+    theta = Theta(jnp.log(jnp.asarray(W, jnp.float32)), jnp.asarray(mu, jnp.float32),
+                  jnp.asarray(Sigma, jnp.float32), jnp.log(jnp.asarray(phi, jnp.float32)),
+                  jnp.log(jnp.asarray(pi_, jnp.float32)))
+    O_t = np.array([2.0, 0.0, 1.0])
+    a = (pi_ * np.prod(W ** O_t, axis=1)) @ phi
+    share = a / a.sum()
+    n = 20_000
+    draw = jax.jit(likelihood.sample_x_given_O, static_argnames="n")
+    xy = np.asarray(draw(jax.random.key(0), theta, jnp.asarray(O_t, jnp.float32), n=n), np.float64)
+    assert xy.shape == (n, 2) and np.isfinite(xy).all()
+    k = (np.linalg.norm(xy - mu[1], axis=1) < np.linalg.norm(xy - mu[0], axis=1)).astype(int)
+    for c in range(2):
+        got = np.mean(k == c)
+        assert abs(got - share[c]) < 4 * np.sqrt(share[c] * (1 - share[c]) / n), (c, got, share)
+        x_c = xy[k == c]
+        n_c = len(x_c)
+        S = Sigma[c]
+        np.testing.assert_array_less(np.abs(x_c.mean(0) - mu[c]), 4 * np.sqrt(np.diag(S) / n_c))
+        # Var of a sample covariance entry of a Gaussian: (S_ii S_jj + S_ij^2) / n
+        se = np.sqrt((np.outer(np.diag(S), np.diag(S)) + S ** 2) / n_c)
+        np.testing.assert_array_less(np.abs(np.cov(x_c.T) - S), 4 * se)
+    # eq. 23 again: the mixture weights are those that p(O_t | x) sums the Gaussians with
+    log_a = np.asarray(likelihood.log_index_weights(theta, jnp.asarray(O_t, jnp.float32)))
+    np.testing.assert_allclose(log_a, np.log(a), rtol=1e-5)

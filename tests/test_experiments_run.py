@@ -160,9 +160,6 @@ def test_kill_and_resume_reproduces_the_uninterrupted_run(tiny):
     assert again.returncode == 0 and _numbers(out) == _numbers(reference)
 
 
-@pytest.mark.xfail(strict=True, reason="Gibbs, ARI and PAR agree bit for bit on 4 devices, but MCL "
-                   "rows vmapped two to a device and one to a device differ in the last float bits, "
-                   "and global localization amplifies that (EAR 0.535 vs 0.435 on trial 0)")
 def test_four_devices_give_the_same_numbers(tiny):
     tmp, config, reference, _ = tiny
     out = tmp / "four"

@@ -121,7 +121,8 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     mean stays at the room's centre (1.2-1.4 m from the robot); hearing "ここ わ げんかん だ よ"
     on the first step weights the particles by eq. 23, whose two modes (げんかん here, ごみばこ
     at the mirror place) differ by W's factor 90, so the estimate moves to げんかん's place:
-    within a few cm of the robot in every trial, with the same keys."""
+    within a few cm of the robot in every trial, with the same keys; and so it does with the
+    concept proposal (``concept_proposal=0.5``) on top."""
     from spcoa_jax.localize.command import localize
     from spcoa_jax.localize.mcl import MCLConfig
 
@@ -130,17 +131,20 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     steps = problem.valid.shape[0]
     spoken = utterances(steps, problem.teach_steps, problem.test_sentences, vocab)
     keys = jax.random.split(jax.random.key(3), 8)
-    run = jax.vmap(lambda k, th, sp: localize(k, arrays_only(problem), th, sp, num_particles=1000,
-                                              config=MCLConfig(), global_start=True)[0],
-                   in_axes=(0, None, None))
-    plain = np.asarray(run(keys, None, None))
-    aided = np.asarray(run(keys, theta, spoken))
-    assert np.isfinite(plain).all() and np.isfinite(aided).all()
+    def run(th, sp, fraction=0.0):
+        return np.asarray(jax.vmap(lambda k: localize(
+            k, arrays_only(problem), th, sp, num_particles=1000, config=MCLConfig(),
+            global_start=True, concept_proposal=fraction)[0])(keys))
+
+    plain, aided, proposed = run(None, None), run(theta, spoken), run(theta, spoken, 0.5)
+    assert np.isfinite(plain).all() and np.isfinite(aided).all() and np.isfinite(proposed).all()
     centre = np.linalg.norm(np.asarray(problem.stream.x_true)[:, :2] - [1.0, 1.5], axis=1)
     # a uniform cloud of 1,000 particles has its mean within ~4 cm of the centre (3σ)
     np.testing.assert_allclose(plain, np.broadcast_to(centre, plain.shape), atol=0.12)
     # the weighted mean of ~90 effective particles of σ = 0.2 m: within 0.1 m (4σ of the mean)
     assert aided.max() < 0.1
+    # half the particles redrawn from p(x | O_t, Θ) at the utterance: more of them at げんかん
+    assert proposed.max() < 0.1
 
 
 @pytest.mark.slow

@@ -157,25 +157,133 @@ def test_injection_config_is_checked(world, stream, model):
 
 
 @pytest.mark.slow
-def test_sigverse_beam_skip_tracks_past_the_unmapped_furniture(sigverse_path):
+def test_sigverse_tracks_past_the_unmapped_furniture(sigverse_path):
     """SIGVerseV2 steps 1000-1399 from the pseudo-truth at step 999 (close to the truth: the
     teachings 941 and 1,042 around it have 7-8 cm corrections), scored at the seven teaching
-    steps only, where the truth is exact. The plain likelihood field follows the faces the map
-    lacks (0.62-2.3 m off from teaching 1,240 on, seeds 0-3); with the problem's beam skipping
-    the filter stays within 0.27 m."""
+    steps only, where the truth is exact. The stretch where the map lacks the faces the sensor
+    sees (with the first calibration the plain field drifted 0.62-2.3 m off from teaching 1,240
+    on); with the problem's sensor model (beam skipping, tempered scans) the filter stays within
+    0.4 m."""
     from spcoa_jax.localize.problem import data_problem, sensor_model
 
     problem = data_problem(sigverse_path)
     s, a, b = problem.stream, 1000, 1400
     teach = np.sort(problem.teach_steps[(problem.teach_steps >= a) & (problem.teach_steps < b)])
     assert len(teach) == 7
+    _, trace = mcl(jax.random.key(0), particles_at(s.x_true[a - 1], 1000), s.u[a:b], s.z[a:b],
+                   sensor_model(problem), problem.noise)
+    errors = np.asarray(localization_error(trace.mean, s.x_true[a:b]))[teach - a]
+    assert errors.max() < 0.4
 
-    def teaching_errors(model):
-        _, trace = mcl(jax.random.key(0), particles_at(s.x_true[a - 1], 1000), s.u[a:b], s.z[a:b],
-                       model, problem.noise)
-        return np.asarray(localization_error(trace.mean, s.x_true[a:b]))[teach - a]
 
-    plain = teaching_errors(likelihood_field(problem.grid, problem.sensor, problem.lf_params))
-    skipping = teaching_errors(sensor_model(problem))
-    assert plain[3:].min() > 0.5
-    assert skipping.max() < 0.4
+def test_map_prior_drops_poses_off_the_free_cells(world, model):
+    """p(x | m): after a step that moves nothing and a scan that says nothing (every beam at
+    max range), particles in the pillar, in the wall or off the map carry no weight, and the
+    free ones share it equally; with ``off_free_log_p = 0`` the map is ignored."""
+    from spcoa_jax.localize.mcl import Particles
+
+    free = [[2.0, 1.5, 0.0], [3.0, 1.0, 1.0], [1.5, 2.6, -2.0]]
+    off = [[0.9, 2.0, 0.0],    # in the pillar
+           [0.01, 1.5, 0.0],   # in the wall
+           [-1.0, 1.0, 0.0], [5.0, 1.0, 0.0], [2.0, 9.0, 0.0]]  # off the map
+    x = jnp.asarray(free + off, jnp.float32)
+    start = Particles(x, jnp.full(len(x), -np.log(len(x)), jnp.float32))
+    u = jnp.zeros((1, 3))
+    z = jnp.full((1, SENSOR.angles.shape[0]), SENSOR.max_range)
+    still = make_noise(0.0, 0.0, 0.0, 0.0)
+    config = MCLConfig(ess_threshold=0.0)  # no resampling: the final weights are the step's
+    final, _ = mcl(jax.random.key(0), start, u, z, model, still, config, grid=world)
+    w = np.exp(np.asarray(final.log_w))
+    np.testing.assert_allclose(w[:3], 1 / 3, rtol=1e-5)
+    assert w[3:].max() < 1e-30
+    ignored, _ = mcl(jax.random.key(0), start, u, z, model, still,
+                     config._replace(off_free_log_p=0.0), grid=world)
+    np.testing.assert_allclose(np.exp(np.asarray(ignored.log_w)), 1 / len(x), rtol=1e-5)
+
+
+def _named_places(stream, steps):
+    """Θ of one concept per step in ``steps``, a tight Gaussian (σ = 0.1 m) at the robot's true
+    position there, each with its own word; and the utterances naming them at those steps."""
+    from spcoa_jax.concepts.hyper import Theta
+    from spcoa_jax.localize.concept_mcl import Utterances
+
+    n, T = len(steps), stream.u.shape[0]
+    W = np.full((n, n), 0.05 / (n - 1)) + np.eye(n) * (0.95 - 0.05 / (n - 1))
+    theta = Theta(log_W=jnp.log(jnp.asarray(W, jnp.float32)),
+                  mu=stream.x_true[jnp.array(steps), :2],
+                  Sigma=jnp.broadcast_to(0.01 * jnp.eye(2), (n, 2, 2)),
+                  log_phi=jnp.log(jnp.asarray(np.eye(n) + 1e-30, jnp.float32)),
+                  log_pi=jnp.full(n, -np.log(n), jnp.float32))
+    heard = np.zeros(T, bool)
+    O = np.zeros((T, n), np.float32)
+    for c, t in enumerate(steps):
+        heard[t], O[t, c] = True, 1.0
+    return theta, Utterances(jnp.asarray(heard), jnp.asarray(O))
+
+
+def test_concept_proposal_recovers_where_reweighting_cannot(world, stream, model):
+    """Known answer: global MCL with 200 particles in the two-pillar room settles within a few
+    scans on whichever pose its few particles explain best, in most trials the near-mirror
+    image of the truth, long before the names are heard at steps 5 and 25. Reweighting by the
+    name (Algorithm 2) cannot bring back particles that are gone; the proposal puts up to half
+    of the particles where the name says at each utterance, and every trial ends on the truth."""
+    from spcoa_jax.localize.concept_mcl import (ConceptProposal, concept_log_likelihood,
+                                                concept_proposal)
+
+    theta, spoken = _named_places(stream, [5, 25])
+    silent = spoken._replace(heard=jnp.zeros_like(spoken.heard))  # plain MCL, one compiled scan
+
+    @jax.jit
+    def final_errors(spoken, fraction):
+        def run(key):
+            k_init, k_run = jax.random.split(key)
+            start = particles_uniform(k_init, world, 200)
+            _, trace = mcl(k_run, start, stream.u, stream.z, model, NOISE, grid=world,
+                           extra=concept_log_likelihood, extra_params=theta, extra_data=spoken,
+                           propose=concept_proposal, propose_data=spoken,
+                           propose_params=ConceptProposal(theta, fraction))
+            return localization_error(trace.mean, stream.x_true)[-20:].max()
+        return jax.vmap(run)(jax.random.split(jax.random.key(7), 16))
+
+    plain, reweighted, proposed = (np.asarray(final_errors(s, jnp.float32(f)))
+                                   for s, f in ((silent, 0.0), (spoken, 0.0), (spoken, 0.5)))
+    assert (plain > 0.3).sum() >= 10 and (reweighted > 0.3).sum() >= 10
+    assert proposed.max() < 0.2
+
+
+def test_concept_proposal_replaces_particles_only_where_the_cloud_disagrees(stream, model):
+    """The hook's draws: nothing at silent steps; at an utterance, poses at p(x | O_t, Θ) with
+    headings uniform (Kolmogorov-Smirnov), to replace the whole fraction of a cloud that is
+    elsewhere and almost none of one already at the named place. A filter that tracks the
+    robot is left alone: its steps match those of the filter without the hook, as draws."""
+    from scipy import stats
+
+    from spcoa_jax.localize.concept_mcl import ConceptProposal, concept_proposal
+
+    theta, spoken = _named_places(stream, [5, 25])
+    params = ConceptProposal(theta, jnp.float32(0.3))
+    M = 4000
+    uniform_w = jnp.full(M, -np.log(M), jnp.float32)
+    elsewhere = jnp.zeros((M, 3))
+    there = jnp.zeros((M, 3)).at[:, :2].set(theta.mu[1])
+    silent = jax.tree.map(lambda a: a[0], spoken)
+    heard = jax.tree.map(lambda a: a[25], spoken)
+    propose = jax.jit(concept_proposal)
+    assert float(propose(params, silent, jax.random.key(0), elsewhere, uniform_w)[1]) == 0.0
+    fresh, rate = propose(params, heard, jax.random.key(1), elsewhere, uniform_w)
+    assert float(rate) == pytest.approx(0.3, abs=1e-6)
+    assert float(propose(params, heard, jax.random.key(1), there, uniform_w)[1]) < 0.01
+    fresh = np.asarray(fresh)
+    assert stats.kstest((fresh[:, 2] + np.pi) / (2 * np.pi), "uniform").pvalue > 1e-3
+    # W's 0.95 vs 0.05 for the heard word puts 95 % of the draws at its place
+    near = np.linalg.norm(fresh[:, :2] - np.asarray(theta.mu[1]), axis=1) < 0.5
+    assert abs(near.mean() - 0.95) < 4 * np.sqrt(0.95 * 0.05 / M)
+    start = particles_at(stream.x0, 1000)
+    _, plain = mcl(jax.random.key(2), start, stream.u, stream.z, model, NOISE)
+    _, hooked = mcl(jax.random.key(2), start, stream.u, stream.z, model, NOISE,
+                    propose=concept_proposal, propose_params=params, propose_data=spoken)
+    injected = np.asarray(hooked.injected)
+    assert injected.max() < 0.02 and injected[np.asarray(~spoken.heard)].max() == 0.0
+    np.testing.assert_array_equal(np.asarray(hooked.mean[:5]), np.asarray(plain.mean[:5]))
+    err = np.asarray(localization_error(hooked.mean, stream.x_true))
+    assert err.max() < 0.1

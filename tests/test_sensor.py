@@ -185,3 +185,28 @@ def test_beam_skip_leaves_out_beams_that_hit_unmapped_things(box):
     assert explained(short)[0].max() < 0.5
     np.testing.assert_allclose(np.asarray(model.log_likelihood(short, x)),
                                np.asarray(field.log_likelihood(short, x)), rtol=1e-5)
+
+
+def test_tempered_model_scales_the_log_likelihood_and_flattens_the_weights(box):
+    """Weight w scales the log-likelihood of either model (the plain field, beam skipping)
+    exactly, and so spreads the particle weights: the effective sample size of a cloud around
+    the truth grows."""
+    from spcoa_jax.localize.sensor import Tempered, beam_skip
+
+    sensor = make_sensor(beams=16, fov=np.pi, max_range=6.0)
+    truth = jnp.array([0.5, 1.0, 0.3])
+    z = ray_caster(box).expected_ranges(sensor, truth)
+    params = likelihood_field_params(z_hit=0.8, z_rand=0.1, z_max=0.1, sigma_hit=0.05)
+    field = likelihood_field(box, sensor, params)
+    x = truth + jax.random.normal(jax.random.key(1), (200, 3)) * jnp.array([0.1, 0.1, 0.05])
+    for model in (field, beam_skip(field, params)):
+        full = np.asarray(model.log_likelihood(z, x), np.float64)
+        tempered = np.asarray(Tempered(model, jnp.float32(0.25)).log_likelihood(z, x), np.float64)
+        np.testing.assert_allclose(tempered, 0.25 * full, rtol=1e-6, atol=1e-5)
+    full = np.asarray(field.log_likelihood(z, x), np.float64)
+
+    def ess(log_w):
+        w = np.exp(log_w - log_w.max())
+        return w.sum() ** 2 / (w ** 2).sum()
+
+    assert ess(0.25 * full) > 2 * ess(full)

@@ -7,7 +7,7 @@ import pytest
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.world.grid import free_mask, world_to_cell
-from spcoa_jax.world.spcodataset import load_spcodataset
+from spcoa_jax.world.spcodataset import interpolate_truth, load_spcodataset
 
 # romaji syllables of the SIGVerseV2 place names -> hiragana, longest match first
 KANA = {"chi": "ち", "fa": "ふぁ", "ge": "げ", "ka": "か", "te": "て", "bu": "ぶ", "ru": "る",
@@ -118,6 +118,75 @@ def test_sigverse_map_and_sensor_geometry(sig):
     # every beam within 0.25 m pins the geometry: reversed beams, 40 or 60 deg, or a 5 deg turn
     # leave some beam 0.35 m+ off (the fit's worst beam: 0.195 m; median 0.055 m)
     assert np.median(np.abs(cast - z)) < 0.06 and np.abs(cast - z).max() < 0.25
+
+
+def _arc(steps: int) -> np.ndarray:
+    """Odometry poses [T, 3] of a robot driving 5 cm steps along a curve that keeps turning."""
+    yaw = np.cumsum(np.full(steps, 0.03)) + 0.4 * np.sin(np.arange(steps) / 9.0)
+    xy = np.cumsum(0.05 * np.stack([np.cos(yaw), np.sin(yaw)], -1), axis=0)
+    return np.column_stack([xy, yaw])
+
+
+def test_interpolate_truth_recovers_a_turned_odometry_path():
+    # the true run is the odometry turned by 7 deg and shifted: known at three rows only, every
+    # pose and heading in between (and before/after) comes back; a correction interpolated
+    # linearly between the known rows misses the curve by centimetres
+    odom = _arc(120)
+    phi = np.deg2rad(7.0)
+    c, s = np.cos(phi), np.sin(phi)
+    truth = np.column_stack([c * odom[:, 0] - s * odom[:, 1] + 0.3,
+                             s * odom[:, 0] + c * odom[:, 1] - 0.2, odom[:, 2] + phi])
+    known = np.array([70, 10, 110])  # any order
+    est = interpolate_truth(odom, known, truth[known, :2])
+    np.testing.assert_allclose(est[:, :2], truth[:, :2], atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (est[:, 2] - truth[:, 2]))), 0.0, atol=1e-9)
+    t, k = np.arange(120), np.sort(known)
+    linear = odom[:, :2] + np.stack([np.interp(t, k, (truth - odom)[k, i]) for i in range(2)], -1)
+    assert np.linalg.norm(linear - truth[:, :2], axis=1).max() > 0.05
+
+
+def test_interpolate_truth_stretch_without_motion_is_linear():
+    # a robot turning on the spot between two known rows: no direction to turn, so the
+    # correction moves linearly in time and the heading stays the odometry's
+    odom = np.zeros((5, 3))
+    odom[:, 2] = np.linspace(0.0, 1.0, 5)
+    est = interpolate_truth(odom, np.array([0, 4]), np.array([[0.0, 0.0], [0.04, 0.0]]))
+    np.testing.assert_allclose(est[:, 0], [0.0, 0.01, 0.02, 0.03, 0.04], atol=1e-12)
+    np.testing.assert_allclose(est[:, 1:], odom[:, 1:], atol=1e-12)
+
+
+def test_sigverse_truth_between_teachings_fits_the_scans(sig):
+    # between teachings the pseudo-truth (each stretch of odometry turned onto the next
+    # teaching) puts more beam endpoints on mapped obstacles than a linearly interpolated
+    # correction does, and far more than the odometry itself
+    from spcoa_jax.localize.problem import sigverse_fitted_sensor
+    from spcoa_jax.world.grid import occupied_mask
+
+    sensor = sigverse_fitted_sensor(sig.sensor)
+    occ = np.asarray(occupied_mask(sig.grid))
+    near = np.zeros_like(occ)  # within one cell (4 cm) of an occupied cell
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            near |= np.roll(np.roll(occ, dr, 0), dc, 1)
+    other = np.setdiff1d(np.arange(len(sig.odom)), sig.teach_steps)
+    z = np.asarray(sig.stream.z)[other]
+    returned = z < float(sensor.max_range)
+
+    def on_obstacle(x):
+        x = np.asarray(x, np.float64)[other]
+        th = x[:, 2:3] + np.asarray(sensor.angles)[None]
+        start = x[:, :2] + float(sensor.offset[0]) * np.stack([np.cos(x[:, 2]), np.sin(x[:, 2])], -1)
+        end = start[:, None] + z[..., None] * np.stack([np.cos(th), np.sin(th)], -1)
+        rc = np.asarray(world_to_cell(sig.grid, end))
+        rc = np.clip(rc, 0, np.array(occ.shape) - 1)
+        return near[rc[..., 0], rc[..., 1]][returned].mean()
+
+    t, k = np.arange(len(sig.odom)), sig.teach_steps
+    linear = sig.odom.astype(np.float64).copy()
+    for i in range(2):
+        linear[:, i] += np.interp(t, k, sig.x_true[:, i] - sig.odom[k, i])
+    truth, lin, odom = on_obstacle(sig.stream.x_true), on_obstacle(linear), on_obstacle(sig.odom)
+    assert truth > lin + 0.005 and lin > odom + 0.1, (truth, lin, odom)
 
 
 def _write(folder, name, text, encoding="utf-8"):

@@ -1,21 +1,19 @@
-"""``fit``: many Gibbs chains at once (``vmap``, sharded over devices when there are several),
-each scored, and one selected."""
+"""``fit``: many Gibbs chains at once (vmapped in fixed chunks, spread over the devices when there
+are several: :mod:`spcoa_jax.rows`), each scored, and one selected."""
 
 from __future__ import annotations
 
-from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from spcoa_jax.concepts.gibbs import GibbsState, run_chain
 from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
 from spcoa_jax.concepts.likelihood import log_likelihood
 from spcoa_jax.concepts.words import mi_word_weights
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.rows import run_rows
 
 SELECTIONS = ("joint", "likelihood", "mi")
 WORD_MODES = ("all", "mi")
@@ -48,27 +46,32 @@ def log_position_prior(x, x_hat, x_sd: float):
             - x.shape[0] * D * (jnp.log(x_sd) + 0.5 * jnp.log(2.0 * jnp.pi)))
 
 
-@partial(jax.jit, static_argnames=("hyper", "iterations", "anneal", "resample_x", "x_sd"))
+CHAIN_CHUNK = 256
+"""Chains vmapped together (:mod:`spcoa_jax.rows`): a fixed number, so a seed's chains are the
+same numbers on any number of devices."""
+
+
+def _chain(key, x, O, *, hyper: Hyper, iterations: int, anneal: int, resample_x: bool,
+           x_sd: float):
+    """One chain's final state and its three selection scores."""
+    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd)
+    lj = log_joint_collapsed(s.x, O, s.C, s.i, hyper)
+    if resample_x:
+        lj = lj + log_position_prior(s.x, x, x_sd)
+    return s, lj, log_likelihood(s.theta, s.x, O), word_concept_mutual_information(O, s.C, hyper.L)
+
+
 def _fit_chains(keys, x, O, hyper: Hyper, iterations: int, anneal: int,
                 resample_x: bool = False, x_sd: float = 0.1):
-    def one(key):
-        s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd)
-        lj = log_joint_collapsed(s.x, O, s.C, s.i, hyper)
-        if resample_x:
-            lj = lj + log_position_prior(s.x, x, x_sd)
-        return (s, lj, log_likelihood(s.theta, s.x, O),
-                word_concept_mutual_information(O, s.C, hyper.L))
-    return jax.vmap(one)(keys)
+    """:func:`_chain` for every key, spread over the devices."""
+    return run_rows(_chain, keys, chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O),
+                    hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
+                    x_sd=x_sd)
 
 
 def chain_keys(key, chains: int):
     """Chain c's key is fold_in(key, c): the same chain gets the same draws on any device count."""
-    keys = jax.vmap(lambda c: jax.random.fold_in(key, c))(jnp.arange(chains))
-    devices = jax.devices()
-    if len(devices) > 1 and chains % len(devices) == 0:
-        mesh = Mesh(np.array(devices), ("chains",))
-        keys = jax.device_put(keys, NamedSharding(mesh, PartitionSpec("chains")))
-    return keys
+    return jax.vmap(lambda c: jax.random.fold_in(key, c))(jnp.arange(chains))
 
 
 def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,

@@ -1,5 +1,6 @@
-"""Using Θ: position log-densities, p(O_t | x_t, Θ) for a batch of positions (eq. 23), the best
-word for a position, and the log-likelihood of the teaching data under Θ.
+"""Using Θ: position log-densities, p(O_t | x_t, Θ) for a batch of positions (eq. 23), draws
+from the positions a bag of words points to, the best word for a position, and the
+log-likelihood of the teaching data under Θ.
 """
 
 from __future__ import annotations
@@ -38,12 +39,35 @@ def log_p_O_given_x(theta: Theta, O_t, xy, conditional: bool = False):
     The sums are swapped, Σ_k N(x | μ_k, Σ_k) Σ_l φ_lk π_l p(O_t | W_l), so the concept sum is
     done once per utterance, not per particle (MCL calls this for M particles every step).
     """
-    per_concept = theta.log_phi + theta.log_pi[:, None]                       # [L, K]
     log_n = log_gaussian(theta, xy)                                            # [M, K]
-    joint = logsumexp(log_n + logsumexp(per_concept + (theta.log_W @ O_t)[:, None], axis=0), -1)
+    joint = logsumexp(log_n + log_index_weights(theta, O_t), axis=-1)
     if conditional:
-        joint = joint - logsumexp(log_n + logsumexp(per_concept, axis=0), axis=-1)
+        joint = joint - logsumexp(log_n + log_index_weights(theta, jnp.zeros_like(O_t)), axis=-1)
     return joint
+
+
+def log_index_weights(theta: Theta, O_t):
+    """[K] log Σ_l π_l p(O_t | W_l) φ_lk: eq. 23's weight of position distribution k, so that
+    p(O_t, x | Θ) = Σ_k (this)_k N(x | μ_k, Σ_k) (multinomial coefficient omitted)."""
+    per_concept = theta.log_phi + theta.log_pi[:, None] + (theta.log_W @ O_t)[:, None]  # [L, K]
+    return logsumexp(per_concept, axis=0)
+
+
+def sample_x_given_O(key, theta: Theta, O_t, n: int):
+    """[n, D] positions drawn from p(x | O_t, Θ) ∝ p(O_t, x | Θ): the Gaussian mixture of eq. 23
+    with weights :func:`log_index_weights` (where a robot that hears O_t may be)."""
+    k_index, k_normal = jax.random.split(key)
+    # inverse CDF of the K weights shared by all n draws: n binary searches, where a Gumbel
+    # draw per (draw, component) would cost n·K logarithms at every MCL step
+    log_a = log_index_weights(theta, O_t)
+    cdf = jnp.cumsum(jnp.exp(log_a - jnp.max(log_a)))
+    t = jax.random.uniform(k_index, (n,), cdf.dtype) * cdf[-1]
+    # kept below the total, so a component of weight 0 (a flat step of the CDF) is never drawn
+    t = jnp.minimum(t, jnp.nextafter(cdf[-1], jnp.zeros_like(cdf[-1])))
+    i = jnp.searchsorted(cdf, t, side="right")
+    chol = jnp.linalg.cholesky(theta.Sigma)                                    # [K, D, D]
+    eps = jax.random.normal(k_normal, (n, theta.mu.shape[-1]), theta.mu.dtype)
+    return theta.mu[i] + jnp.einsum("nij,nj->ni", chol[i], eps)
 
 
 def log_concept_posterior(theta: Theta, xy):

@@ -87,6 +87,9 @@ class MCL:
     ess_threshold: float = 0.5
     global_start: bool = True    # the test run starts uniform over free space (§V-E)
     max_vocab: int = 512     # words of Θ padded to this so every run has one shape
+    concept_proposal: float = 0.0  # > 0: at an utterance also draw up to this fraction of the
+                             # particles from p(x | O_t, Θ) (beyond Algorithm 2; see
+                             # localize/concept_mcl.py); 0: the paper's reweighting only
 
 
 @dataclass(frozen=True)
@@ -119,7 +122,8 @@ _POSITIVE = {"experiment.trials", "experiment.batch", "speech.iterations", "gibb
              "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles", "mcl.max_vocab",
              "distributed.num_processes", "gibbs.alpha", "gibbs.gamma", "gibbs.beta0",
              "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
-_NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "mcl.lag", "mcl.ess_threshold"}
+_NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "mcl.lag", "mcl.ess_threshold",
+                 "mcl.concept_proposal"}
 
 
 _SECTIONS = {"experiment": Experiment, "world": World, "dataset": Dataset, "teaching": Teaching,

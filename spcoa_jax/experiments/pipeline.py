@@ -31,12 +31,13 @@ from spcoa_jax.concepts.hyper import Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.localize.command import localize
+from spcoa_jax.localize.command import localize, proposal_hook
 from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
                                         data_problem, sensor_model)
-from spcoa_jax.localize.sensor import likelihood_field, likelihood_field_params
+from spcoa_jax.localize.sensor import likelihood_field_params
+from spcoa_jax.rows import run_rows
 from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words
 
 
@@ -164,14 +165,13 @@ def teaching_positions(config: Config, trials: list[int], inputs: list[TrialInpu
         return [i.x_true for i in inputs]
     if how == "dataset":
         return [i.dataset_x for i in inputs]
-    from spcoa_jax.experiments.scale import run_sharded
     from spcoa_jax.localize.problem import stack
 
     batch = stack([i.problem for i in inputs])
     keys = [jax.random.fold_in(trial_key(config, t), SMOOTH) for t in trials]
-    run = partial(smoothed_path, num_particles=config.mcl.particles,
-                  config=mcl_config(config, config.mcl.lag))
-    paths = run_sharded(jax.vmap(run), jnp.stack(keys), arrays_only(batch))
+    paths = run_rows(smoothed_path, jnp.stack(keys), arrays_only(batch),
+                     chunk=config.experiment.batch, num_particles=config.mcl.particles,
+                     config=mcl_config(config, config.mcl.lag))
     return [np.asarray(p)[i.problem.teach_steps, :2].astype(np.float32)
             for p, i in zip(paths, inputs)]
 
@@ -208,14 +208,6 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
                    heard.seconds + time.perf_counter() - start)
 
 
-def neutral_theta(config: Config) -> Theta:
-    """A valid Θ that plain MCL carries with no utterance heard (so every run has one shape)."""
-    L, K, V = config.gibbs.L, config.gibbs.K, config.mcl.max_vocab
-    return Theta(jnp.full((L, V), -np.log(V), jnp.float32), jnp.zeros((K, 2), jnp.float32),
-                 jnp.broadcast_to(jnp.eye(2, dtype=jnp.float32), (K, 2, 2)),
-                 jnp.full((L, K), -np.log(K), jnp.float32), jnp.full((L,), -np.log(L), jnp.float32))
-
-
 def padded_theta(config: Config, theta: Theta, where: str) -> Theta:
     """Θ with log W padded to ``mcl.max_vocab`` words."""
     V = theta.log_W.shape[1]
@@ -227,13 +219,10 @@ def padded_theta(config: Config, theta: Theta, where: str) -> Theta:
     return jax.tree.map(jnp.asarray, theta._replace(log_W=log_W))
 
 
-def test_utterances(config: Config, problem: Problem, words=None, vocab=(),
-                    word_weights=None) -> Utterances:
-    """The test run's hook data: the learned words heard at the teaching steps (none for plain
-    MCL), over the padded vocabulary."""
+def test_utterances(config: Config, problem: Problem, words, vocab, word_weights) -> Utterances:
+    """The test run's hook data: the learned words heard at the teaching steps, over the padded
+    vocabulary."""
     steps, V = problem.stream.u.shape[0], config.mcl.max_vocab
-    if words is None:
-        return Utterances(jnp.zeros(steps, bool), jnp.zeros((steps, V), jnp.float32))
     pad = V - len(vocab)
     vocab = tuple(vocab) + tuple(f"<pad{j}>" for j in range(pad))
     weights = np.concatenate([np.asarray(word_weights, np.float32), np.zeros(pad, np.float32)])
@@ -241,13 +230,13 @@ def test_utterances(config: Config, problem: Problem, words=None, vocab=(),
 
 
 class Run(NamedTuple):
-    """One test run of MCL: plain (``theta`` neutral, nothing heard) or concept-aided."""
+    """One test run of MCL: plain (``theta`` and ``spoken`` None) or concept-aided."""
 
     trial: int
     name: str                        # "mcl_baseline" or "<method>_spcoa"
     problem: Problem
-    theta: Theta
-    spoken: Utterances
+    theta: Theta | None
+    spoken: Utterances | None
 
 
 def run_key(config: Config, run: Run):
@@ -255,9 +244,9 @@ def run_key(config: Config, run: Run):
     return jax.random.fold_in(trial_key(config, run.trial), LOCALIZE)
 
 
-@partial(jax.jit, static_argnames=("num_particles", "config", "global_start"))
-def utterance_particles(key, problem: Problem, theta, spoken: Utterances, step, *,
-                        num_particles: int, config: MCLConfig, global_start: bool):
+@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal"))
+def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_particles: int,
+                        config: MCLConfig, global_start: bool, concept_proposal: float = 0.0):
     """Fig. 11: the particles of the concept-aided run just before and just after the utterance
     at ``step``. The stream (cut to a window holding ``step``) turns into steps that change
     nothing after step − 1 and after ``step``; with the run's own key this is exactly the
@@ -267,55 +256,71 @@ def utterance_particles(key, problem: Problem, theta, spoken: Utterances, step, 
         start = particles_uniform(k_init, problem.grid, num_particles)
     else:
         start = particles_at(problem.stream.x0, num_particles)
-    model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
+    model = sensor_model(problem)
     t = jnp.arange(problem.stream.u.shape[0])
 
     def upto(last):
         live = t <= last
         u = jnp.where(live[:, None], problem.stream.u, 0.0)
         z = jnp.where(live[:, None], problem.stream.z, problem.sensor.max_range)
+        spoken = Utterances(heard & live, O)
         final, _ = mcl(k_run, start, u, z, model, problem.noise, config,
-                       extra=concept_log_likelihood, extra_params=theta,
-                       extra_data=spoken._replace(heard=spoken.heard & live))
+                       extra=concept_log_likelihood, extra_params=theta, extra_data=spoken,
+                       grid=problem.grid, **proposal_hook(theta, spoken, concept_proposal))
         return final
 
     return upto(step - 1), upto(step)
 
 
+def _aided(key, problem: Problem, theta, O, heard, **static):
+    return localize(key, problem, theta, Utterances(heard, O), **static)
+
+
 def localization_batch(config: Config, runs: list[Run]):
-    """Errors [R, T] of every run (one sharded ``vmap``) and, per concept-aided run, the
-    particles around its first utterance."""
-    from spcoa_jax.experiments.scale import run_sharded
+    """Errors [R, T] of every run and, per concept-aided run, the particles around its first
+    utterance.
+
+    Plain runs carry no hook. The concept-aided runs of a batch usually hear their names at the
+    same steps (one test route); the schedule is then passed once, unbatched, so the concept
+    term stays a ``lax.cond`` under ``vmap`` and costs nothing at the silent steps (batched, the
+    cond would become a select that evaluates eq. 23 for every particle at every step)."""
     from spcoa_jax.localize.problem import stack
 
     batch = arrays_only(stack([r.problem for r in runs]))
     steps = batch.stream.u.shape[1]
     keys = jnp.stack([run_key(config, r) for r in runs])
-    thetas = jax.tree.map(lambda *xs: jnp.stack(xs), *[r.theta for r in runs])
-    spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *[_pad_steps(r.spoken, steps) for r in runs])
-    static = dict(num_particles=config.mcl.particles, config=mcl_config(config),
-                  global_start=config.mcl.global_start)
-    err, _ = run_sharded(jax.vmap(partial(localize, **static)), keys, batch, thetas, spoken)
-    aided = [k for k, r in enumerate(runs) if r.name != "mcl_baseline"]
+    static = dict(chunk=config.experiment.batch, num_particles=config.mcl.particles,
+                  config=mcl_config(config), global_start=config.mcl.global_start,
+                  concept_proposal=config.mcl.concept_proposal)
+    rows = lambda ks: jax.tree.map(lambda a: a[np.asarray(ks)], (keys, batch))
+    plain = [k for k, r in enumerate(runs) if r.theta is None]
+    aided = [k for k, r in enumerate(runs) if r.theta is not None]
+    err = np.zeros((len(runs), steps), np.float32)
+    if plain:
+        err[plain] = run_rows(localize, *rows(plain), **static)[0]
     particles = {}
-    if aided:
-        first = np.array([int(runs[k].problem.teach_steps[0]) for k in aided])
-        window = min(steps, -(-int(first.max() + 1) // 256) * 256)
-        cut = jax.tree.map(lambda a: a[np.array(aided)], batch)
-        cut = cut._replace(stream=cut.stream._replace(u=cut.stream.u[:, :window],
-                                                      z=cut.stream.z[:, :window],
-                                                      x_true=cut.stream.x_true[:, :window]))
-        sub_spoken = jax.tree.map(lambda a: a[np.array(aided), :window], spoken)
-        sub_theta = jax.tree.map(lambda a: a[np.array(aided)], thetas)
-        before, after = run_sharded(jax.vmap(partial(utterance_particles, **static)),
-                                    keys[np.array(aided)], cut, sub_theta, sub_spoken,
-                                    jnp.asarray(first))
-        for j, k in enumerate(aided):
-            particles[k] = (jax.tree.map(lambda a: np.asarray(a[j]), before),
-                            jax.tree.map(lambda a: np.asarray(a[j]), after), int(first[j]))
-    return np.asarray(err), particles
+    if not aided:
+        return err, particles
+    thetas = jax.tree.map(lambda *xs: jnp.stack(xs), *[runs[k].theta for k in aided])
+    O = jnp.stack([_pad_steps(runs[k].spoken.O, steps) for k in aided])
+    heard = np.stack([_pad_steps(runs[k].spoken.heard, steps) for k in aided])
+    if (heard == heard[:1]).all():
+        err[aided] = run_rows(_aided, *rows(aided), thetas, O, shared=(heard[0],), **static)[0]
+    else:
+        err[aided] = run_rows(_aided, *rows(aided), thetas, O, heard, **static)[0]
+    first = np.array([int(runs[k].problem.teach_steps[0]) for k in aided])
+    window = min(steps, -(-int(first.max() + 1) // 256) * 256)
+    k_cut, cut = rows(aided)
+    cut = cut._replace(stream=jax.tree.map(lambda a: a[:, :window] if a.ndim > 2 else a, cut.stream))
+    before, after = run_rows(utterance_particles, k_cut, cut, thetas, O[:, :window],
+                             jnp.asarray(heard[:, :window]), jnp.asarray(first), **static)
+    for j, k in enumerate(aided):
+        particles[k] = (jax.tree.map(lambda a: a[j], before), jax.tree.map(lambda a: a[j], after),
+                        int(first[j]))
+    return err, particles
 
 
-def _pad_steps(spoken: Utterances, steps: int) -> Utterances:
-    extra = steps - spoken.heard.shape[0]
-    return Utterances(jnp.pad(spoken.heard, (0, extra)), jnp.pad(spoken.O, ((0, extra), (0, 0))))
+def _pad_steps(a, steps: int):
+    """A per-step array [T, ...] padded with zeros (silence) to ``steps``."""
+    a = np.asarray(a)
+    return np.pad(a, [(0, steps - a.shape[0])] + [(0, 0)] * (a.ndim - 1))

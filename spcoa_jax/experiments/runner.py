@@ -133,8 +133,7 @@ def run_batch(config: Config, source, batch: list[int], out: Path | None, bar: P
     for t, inp, x in zip(batch, inputs, positions):
         key = pipeline.trial_key(config, t)
         heard = hearing.hear(config, key, inp, config.speech.methods)
-        runs.append(pipeline.Run(t, BASELINE, inp.problem, pipeline.neutral_theta(config),
-                                 pipeline.test_utterances(config, inp.problem)))
+        runs.append(pipeline.Run(t, BASELINE, inp.problem, None, None))
         for method in config.speech.methods:
             for model in config.gibbs.models:
                 r = pipeline.learn(config, key, x, inp, heard[method], method, model)

@@ -19,9 +19,6 @@ runs the same program: batched arrays are sharded over the devices of all hosts,
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
-import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from spcoa_jax.experiments.config import Config
 
@@ -46,25 +43,3 @@ def initialize(config: Config) -> None:
 def is_writer() -> bool:
     """Only process 0 writes results."""
     return jax.process_index() == 0
-
-
-def run_sharded(fn, *args):
-    """``fn(*args)`` with every leaf's leading axis sharded over all devices (padded with copies
-    of the last row to a multiple of the device count); the result on the host as numpy, the
-    padding dropped. Each row is computed independently, so the numbers do not depend on the
-    number of devices."""
-    leaves = jax.tree.leaves(args)
-    n = leaves[0].shape[0]
-    devices = jax.devices()
-    extra = -n % len(devices)
-    args = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], extra, 0)]) if extra
-                        else jnp.asarray(a), args)
-    if len(devices) > 1:
-        sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
-        args = jax.device_put(args, sharding)
-    out = fn(*args)
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
-        out = multihost_utils.process_allgather(out, tiled=True)
-    return jax.tree.map(lambda a: np.asarray(a)[:n], out)

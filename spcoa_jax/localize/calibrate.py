@@ -17,16 +17,18 @@ are reported beside the fitted ones.
 Motion. With exact poses at every step (a built-in world), the fit maximizes
 Σ_t log p(x_t | x_{t-1}, u_t, α), scored as the odometry's likelihood given the known motion
 (:func:`increment_log_likelihood` says why that and not :func:`motion_log_density`). SIGVerseV2's
-poses are exact only at the teaching steps (in between they are the odometry plus a linearly
-interpolated correction, so the per-step residuals are that correction spread evenly, about
-1/n of the odometry's real drift over a gap of n steps: fitting them underestimates α by about n).
+poses are exact only at the teaching steps (in between they are the odometry's own path turned
+onto the next teaching, so the per-step residuals are that turn spread evenly, about 1/n of the
+odometry's real drift over a gap of n steps: fitting them underestimates α by about n).
 There :func:`fit_motion_segments` scores each gap between consecutive known poses as a whole:
 the position the odometry predicts from the first known pose misses the second by the drift
 accumulated over the gap, which to first order in the noise is Gaussian with covariance
 Σ_j J_j diag(var_j(α)) J_jᵀ, the per-step increment variances pushed through the Jacobian of the
-gap's end position. Headings are not known at SIGVerseV2's teaching steps (the loader keeps the
-odometry heading), so only positions are scored, and the heading error already present at a gap's
-start is not modelled (it rotates the gap and inflates the fitted α).
+gap's end position. Only positions are scored: SIGVerseV2 stores no heading. The heading at a
+gap's start is taken as exact; the loader's is the odometry's turned by the gap before it (the
+heading drift accumulated up to that teaching), so that earlier drift is not counted again as
+this gap's (with the plain odometry heading there, the fitted α2 was 0.055; with the turned
+one, 0.014).
 """
 
 from __future__ import annotations

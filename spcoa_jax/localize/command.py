@@ -11,7 +11,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
+from spcoa_jax.localize.concept_mcl import (ConceptProposal, Utterances, concept_log_likelihood,
+                                            utterances)
+from spcoa_jax.localize.concept_mcl import concept_proposal as concept_proposal_hook
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
                                         data_problem, sensor_model, stack, world_problem)
@@ -43,17 +45,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="resample when ESS < this fraction of M (1.0: every step, as the paper)")
     parser.add_argument("--inject", default="none", choices=["none", "uniform", "local"],
                         help="augmented MCL's random-particle injection (MCLConfig.inject)")
+    parser.add_argument("--concept-proposal", type=float, default=0.0, metavar="FRACTION",
+                        help="with --concepts: at each utterance also replace up to this "
+                        "fraction of the particles (all of it when the cloud is away from where "
+                        "the name says, none when it is there) by draws from p(x | O_t, Θ) "
+                        "(sensor resetting; 0: the paper's Algorithm 2 reweighting only)")
     parser.add_argument("--baseline", action="store_true",
                         help="with --concepts: also run plain MCL with the same keys and report "
                         "it under 'plain'")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
-@partial(jax.jit, static_argnames=("num_particles", "config", "global_start"))
+@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal"))
 def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None, *,
-             num_particles: int, config: MCLConfig, global_start: bool):
+             num_particles: int, config: MCLConfig, global_start: bool,
+             concept_proposal: float = 0.0):
     """One MCL run of ``problem`` → (filtered errors [T], smoothed errors [T]); with learned
-    concepts ``theta`` and the utterances ``spoken``, concept-aided MCL."""
+    concepts ``theta`` and the utterances ``spoken``, concept-aided MCL, which with
+    ``concept_proposal`` > 0 also replaces up to that fraction of the particles at each
+    utterance by draws from p(x | O_t, Θ) (:func:`concept_mcl.concept_proposal`)."""
     k_init, k_run = jax.random.split(key)
     if global_start:
         start = particles_uniform(k_init, problem.grid, num_particles)
@@ -62,9 +72,18 @@ def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None
     model = sensor_model(problem)
     extra = None if theta is None else concept_log_likelihood
     _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise, config,
-                   extra=extra, extra_params=theta, extra_data=spoken, grid=problem.grid)
+                   extra=extra, extra_params=theta, extra_data=spoken, grid=problem.grid,
+                   **proposal_hook(theta, spoken, concept_proposal))
     x_true = problem.stream.x_true
     return localization_error(trace.mean, x_true), localization_error(trace.smoothed, x_true)
+
+
+def proposal_hook(theta, spoken, concept_proposal: float) -> dict:
+    """``mcl``'s proposal keywords for concept-aided MCL with ``concept_proposal`` > 0."""
+    if theta is None or concept_proposal <= 0:
+        return {}
+    return dict(propose=concept_proposal_hook, propose_data=spoken,
+                propose_params=ConceptProposal(theta, jnp.float32(concept_proposal)))
 
 
 def world_test_problem(world: str, seed: int, trial: int,
@@ -89,6 +108,9 @@ def summarize(err, err_smoothed, valid, teach_steps) -> dict:
         "EAR": [float(ear(e[v])) for e, v in zip(err, valid)],
         "filtered_teaching_error_m": [float(e[t].mean()) for e, t in zip(err, teach_steps)],
         "smoothed_teaching_error_m": [float(e[t].mean()) for e, t in zip(err_smoothed, teach_steps)],
+        # at teaching steps a dataset's truth is exact (SIGVerseV2's is interpolated elsewhere)
+        "filtered_teaching_EAR": [float(ear(e[t])) for e, t in zip(err, teach_steps)],
+        "smoothed_teaching_EAR": [float(ear(e[t])) for e, t in zip(err_smoothed, teach_steps)],
     }
     out = {k: float(np.mean(v)) for k, v in per_trial.items()}
     out["steps"] = int(valid.sum(axis=1).max())
@@ -103,7 +125,8 @@ def main(args: argparse.Namespace) -> int:
     config = MCLConfig(resampler=args.resampler, ess_threshold=args.ess_threshold, lag=args.lag,
                        inject=args.inject)
     run = jax.vmap(partial(localize, num_particles=args.particles, config=config,
-                           global_start=args.global_start), in_axes=(0, 0, None, 0))
+                           global_start=args.global_start,
+                           concept_proposal=args.concept_proposal), in_axes=(0, 0, None, 0))
     theta, vocab, word_weights = None, (), None
     if args.concepts:
         from spcoa_jax.concepts.store import load_theta
@@ -127,7 +150,7 @@ def main(args: argparse.Namespace) -> int:
     err, err_s = run(keys, arrays, theta, spoken)
     result = {"source": args.world or str(args.data), "global": args.global_start,
               "particles": args.particles, "lag": args.lag, "ess_threshold": args.ess_threshold,
-              "inject": args.inject,
+              "inject": args.inject, "concept_proposal": args.concept_proposal,
               "test_run": bool(args.world and args.test_run), "concepts": args.concepts,
               **summarize(err, err_s, batch.valid, batch.teach_steps)}
     if theta is not None and args.baseline:

@@ -3,17 +3,27 @@ particle's weight is multiplied by p(O_t | x_t, Θ) of the learned spatial conce
 
 It plugs into :func:`spcoa_jax.localize.mcl.mcl` through the extra-likelihood hook, so MCL
 itself knows nothing of words.
+
+Beyond Algorithm 2, :func:`concept_proposal` (the proposal hook) also puts a fraction of the
+particles where the name says the robot is, drawn from p(x | O_t, Θ) with a uniform heading
+(sensor-resetting localization). Reweighting alone cannot recover from a uniform start: the
+scans of the first steps collapse the cloud onto one mode, often a wrong one, whose best
+particles outscore those of the others by 5-25 nats of sensor log-likelihood, against the
+~4.5 nats a name adds; once no particle is left near the true place, no reweighting brings
+one back.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.scipy.special import logsumexp
 
 from spcoa_jax.concepts.hyper import Theta
-from spcoa_jax.concepts.likelihood import log_p_O_given_x
+from spcoa_jax.concepts.likelihood import log_p_O_given_x, sample_x_given_O
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
 
@@ -58,5 +68,42 @@ def utterances(steps: int, heard_steps, sentences, vocab, word_weights=None) -> 
 
 def concept_log_likelihood(theta: Theta, data_t: Utterances, x):
     """The MCL hook (pass as ``extra`` with ``extra_params=theta``): log p(O_t | x_t, Θ) of eq. 23
-    at steps with speech, 0 elsewhere."""
-    return jnp.where(data_t.heard, log_p_O_given_x(theta, data_t.O, x[:, :2]), 0.0)
+    at steps with speech, 0 elsewhere. A ``lax.cond``, so silent steps cost nothing (under
+    ``vmap`` only while ``heard`` is not batched: a batched predicate turns it into a select)."""
+    return jax.lax.cond(data_t.heard, lambda: log_p_O_given_x(theta, data_t.O, x[:, :2]),
+                        lambda: jnp.zeros(x.shape[0], jnp.float32))
+
+
+class ConceptProposal(NamedTuple):
+    """The proposal hook's parameters: Θ and the largest fraction of particles replaced at an
+    utterance."""
+
+    theta: Theta
+    fraction: jnp.ndarray
+
+
+def concept_proposal(params: ConceptProposal, data_t: Utterances, key, x, log_w):
+    """The MCL proposal hook (pass as ``propose`` with ``propose_params=ConceptProposal(...)``
+    and ``propose_data`` the utterances): at a step with speech, poses whose position is drawn
+    from p(x | O_t, Θ) and heading uniform, to replace ``fraction · (1 - a)`` of the particles.
+
+    a = min(1, E_bel[p(O_t, x | Θ)] / E_fresh[p(O_t, x | Θ)]) is how well the current cloud
+    explains the utterance next to the name's own positions (the fresh draws): 0 for a cloud
+    that sits elsewhere, which gets the whole fraction; about 1 for one already where the name
+    says, which keeps its particles, so a robot that is tracked well is left alone, as augmented
+    MCL leaves it alone while w_fast ≥ w_slow.
+    """
+    def fresh():
+        k_xy, k_yaw = jax.random.split(key)
+        num = x.shape[0]
+        theta, O_t = params.theta, data_t.O
+        xy = sample_x_given_O(k_xy, theta, O_t, num).astype(x.dtype)
+        yaw = jax.random.uniform(k_yaw, (num, 1), x.dtype, minval=-jnp.pi, maxval=jnp.pi)
+        log_cloud = logsumexp(log_w + log_p_O_given_x(theta, O_t, x[:, :2]))
+        log_fresh = logsumexp(log_p_O_given_x(theta, O_t, xy)) - jnp.log(jnp.float32(num))
+        agreement = jnp.exp(jnp.minimum(log_cloud - log_fresh, 0.0))
+        rate = jnp.asarray(params.fraction, x.dtype) * (1.0 - agreement)
+        return jnp.concatenate([xy, yaw], axis=1), rate
+
+    # silent steps replace nothing (a cond, as in concept_log_likelihood)
+    return jax.lax.cond(data_t.heard, fresh, lambda: (x, jnp.zeros((), x.dtype)))

@@ -19,6 +19,26 @@ ordinary one. Averaging p^(1/B), the per-beam geometric mean of a B-beam scan, k
 about how well the particles explain the beams rather than about how many beams hit something.
 A fresh particle takes over the smoother history of the particle it replaces (it has none of
 its own), so smoothed estimates right after an injection lean on the replaced histories.
+
+Given the map, the motion model is the map-consistent one of Probabilistic Robotics §5.6,
+p(x_t | u_t, x_{t-1}, m) ∝ p(x_t | u_t, x_{t-1}) p(x_t | m), with p(x_t | m) uniform over the
+free cells and exp(``MCLConfig.off_free_log_p``) ≈ 0 elsewhere: a robot never stands inside
+furniture or off the map. Without it a cloud that settled on a wrong mode walks through walls
+and off the map (the likelihood field scores an off-map pose no worse than a wrong on-map one),
+and its mean ends up metres outside the room. The predicted weights are normalized after the
+prior (the motion model's normalizer), so a cloud that is off the free cells as a whole keeps
+its relative weights (there is no better particle to give the weight to), and the evidence
+stays that of the measurements alone.
+
+A proposal hook (``propose``) adds particles from an outside source of evidence, e.g. the pose
+distribution of a heard place name (sensor-resetting / mixture MCL): at a step where it
+returns a rate ρ > 0, a fraction ρ of the moved particles is replaced by its fresh poses
+before the step's weighting. A fresh particle takes the set's average weight (1/M), as
+augmented MCL's random particles do, and is then weighted by the step's measurements like any
+other, so the evidence that called for it (the heard name) also tells it from the old ones.
+Proper mixture importance weights would need the density of the predicted cloud at each
+fresh pose, which a particle set does not give; and a fresh particle that the scans
+contradict loses its weight within a step or two anyway.
 """
 
 from __future__ import annotations
@@ -33,13 +53,20 @@ from kernels.resampling import ess, resample_if_needed
 from spcoa_jax.localize import smoother
 from spcoa_jax.localize.motion import OdometryNoise, sample_motion, wrap_angle
 from spcoa_jax.localize.pose import weighted_pose_mean
-from spcoa_jax.world.grid import OccupancyGrid, sample_free_poses
+from spcoa_jax.world.grid import OccupancyGrid, free_mask, sample_free_poses, world_to_cell
 
 ExtraLogLik = Callable[[Any, Any, jnp.ndarray], jnp.ndarray]
 """``extra(params, data_t, x [M, 3]) -> [M]``: an extra log-likelihood term for step t.
 
 It must be a module-level function (it selects compiled code); ``params`` (e.g. Θ) and the
 per-step ``data_t`` are arrays, so new values reuse the compiled scan."""
+
+Proposal = Callable[[Any, Any, jax.Array, jnp.ndarray, jnp.ndarray], tuple]
+"""``propose(params, data_t, key, x [M, 3], log_w [M]) -> (fresh [M, 3], rate [])``: candidate
+poses for step t and the fraction of the particles to replace by them (0: none this step).
+
+``x`` are the particles of step t after the motion update and ``log_w`` their weights before
+the step's measurements; like ``extra`` it must be a module-level function."""
 
 
 class Particles(NamedTuple):
@@ -60,6 +87,7 @@ class MCLConfig(NamedTuple):
     alpha_fast: float = 0.1     # decay rate of w_fast (α_fast >> α_slow)
     inject_std: tuple = (0.3, 0.3, 0.3)  # "local": std of fresh poses (m, m, rad)
     evidence_scale: float = 1.0  # w_avg = p(z_t | past)^(1/scale); the number of beams: per beam
+    off_free_log_p: float = -1e4  # log p(x | m) off the free cells, with a grid; 0: map ignored
 
 
 class MCLTrace(NamedTuple):
@@ -67,7 +95,9 @@ class MCLTrace(NamedTuple):
 
     mean: [T, 3] filtered weighted-mean pose; smoothed: [T, 3] fixed-lag smoothed mean (equal to
     ``mean`` when lag = 0); ess: [T] before resampling; resampled: [T] bool; log_evidence: [T]
-    log p(z_t, extra_t | past), the increment of the run's marginal log-likelihood.
+    log p(z_t, extra_t | past), the increment of the run's marginal log-likelihood;
+    injected: [T] fraction of the particles replaced by recovery poses plus that replaced by
+    proposal poses.
     """
 
     mean: jnp.ndarray
@@ -104,7 +134,8 @@ def _no_extra(params, data_t, x):
 
 def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model, noise: OdometryNoise,
         config: MCLConfig = MCLConfig(), extra: ExtraLogLik | None = None, extra_params=None,
-        extra_data=None, grid: OccupancyGrid | None = None):
+        extra_data=None, grid: OccupancyGrid | None = None, propose: Proposal | None = None,
+        propose_params=None, propose_data=None):
     """Run MCL over a stream.
 
     Args:
@@ -118,16 +149,25 @@ def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model,
       extra: optional ``extra(params, data_t, x) -> [M]`` log-likelihood added at every step,
         with ``extra_params`` any PyTree and ``extra_data`` a PyTree whose leaves have leading
         axis T (``data_t`` is its slice t).
-      grid: the map fresh poses are drawn on; needed with ``config.inject == "uniform"``.
+      grid: the map: poses off its free cells get p(x | m) = exp(``config.off_free_log_p``)
+        at every step; needed with ``config.inject == "uniform"`` (fresh poses are drawn on it).
+      propose: optional ``propose(params, data_t, key, x, log_w) -> (fresh, rate)`` run at
+        every step, with ``propose_params`` and ``propose_data`` (leading axis T) as for
+        ``extra``; its draws use a key of their own, so the motion and resampling draws before
+        its first rate > 0 are those of the filter without it (common random numbers).
     Returns:
       (final Particles, MCLTrace).
     """
     if config.inject not in INJECTIONS:
         raise ValueError(f"MCLConfig.inject must be one of {INJECTIONS}, got {config.inject!r}")
+    if not -float("inf") < config.off_free_log_p <= 0.0:
+        raise ValueError("MCLConfig.off_free_log_p must be finite and <= 0, "
+                         f"got {config.off_free_log_p}")
     if config.inject == "uniform" and grid is None:
         raise ValueError('MCLConfig(inject="uniform") needs the grid to draw free poses on')
-    return _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, grid, config,
-                _no_extra if extra is None else extra)
+    return _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, grid,
+                propose_params, propose_data, config, _no_extra if extra is None else extra,
+                propose)
 
 
 INJECTIONS = ("none", "uniform", "local")
@@ -154,21 +194,49 @@ def _fresh_poses(key, x, log_w, grid, config: MCLConfig):
     return fresh.at[:, 2].set(wrap_angle(fresh[:, 2]))
 
 
-@partial(jax.jit, static_argnums=(9, 10))
-def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, grid, config, extra):
+def map_log_prior(free: jnp.ndarray, grid: OccupancyGrid, x: jnp.ndarray,
+                  off_free_log_p) -> jnp.ndarray:
+    """[M] log p(x | m) up to a constant: 0 on the ``free [H, W]`` cells of ``grid``,
+    ``off_free_log_p`` on the others and off the map."""
+    rc = world_to_cell(grid, x[:, :2])
+    h, w = free.shape
+    inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+    on_free = inside & free[jnp.clip(rc[:, 0], 0, h - 1), jnp.clip(rc[:, 1], 0, w - 1)]
+    return jnp.where(on_free, 0.0, jnp.float32(off_free_log_p))
+
+
+@partial(jax.jit, static_argnums=(11, 12, 13))
+def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, grid,
+         propose_params, propose_data, config, extra, propose):
     steps, num = u.shape[0], particles.x.shape[0]
     smoothing = config.lag > 0
     injecting = config.inject != "none"
+    proposing = propose is not None
+    map_prior = grid is not None and config.off_free_log_p != 0.0
+    free = free_mask(grid) if map_prior else None
     keys = jax.random.split(key, steps)
 
     def step(carry, inputs):
         parts, buffer, recovery = carry
-        key_t, u_t, z_t, data_t = inputs
+        key_t, u_t, z_t, data_t, pdata_t = inputs
         k_motion, k_resample = jax.random.split(key_t)
         if injecting:  # the plain filter's draws stay as they were without recovery
             k_resample, k_pick, k_fresh = jax.random.split(k_resample, 3)
         x = sample_motion(k_motion, parts.x, u_t, noise)
-        log_w = parts.log_w + sensor_model.log_likelihood(z_t, x) + extra(extra_params, data_t, x)
+        log_w = parts.log_w
+        if proposing:
+            # folded, not split off the step key: the draws without a proposal stay as they were
+            k_prop, k_take = jax.random.split(jax.random.fold_in(key_t, 1))
+            proposed, prop_rate = propose(propose_params, pdata_t, k_prop, x, log_w)
+            take = jax.random.uniform(k_take, (num,)) < prop_rate
+            x = jnp.where(take[:, None], proposed, x)
+            log_w = jnp.where(take, -jnp.log(jnp.float32(num)), log_w)  # the average weight
+        if map_prior:
+            # the prediction p(x_t | z_1:t-1, m), normalized, so that the evidence below stays
+            # that of the step's measurements, which augmented MCL's averages track
+            log_w = log_w + map_log_prior(free, grid, x, config.off_free_log_p)
+            log_w = log_w - jax.scipy.special.logsumexp(log_w)
+        log_w = log_w + sensor_model.log_likelihood(z_t, x) + extra(extra_params, data_t, x)
         log_evidence = jax.scipy.special.logsumexp(log_w)
         finite = jnp.isfinite(log_evidence)
         # A step where every particle is impossible keeps the old weights instead of NaN.
@@ -195,12 +263,14 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, gr
                                             _fresh_poses(k_fresh, x, log_w, grid, config), x_next),
                 lambda: x_next)
             rate = jnp.mean(replace)  # the fraction actually replaced, for the trace
+        if proposing:
+            rate = rate + jnp.mean(take)
         out = (mean, delayed, n_eff, n_eff < threshold * num, log_evidence, rate)
         return (Particles(x_next, log_w_next), buffer, recovery), out
 
     buffer0 = smoother.init(config.lag, particles.x) if smoothing else None
     recovery0 = Recovery(jnp.float32(-jnp.inf), jnp.float32(-jnp.inf))
     (final, buffer, _), (mean, delayed, n_eff, resampled, log_ev, injected) = jax.lax.scan(
-        step, (particles, buffer0, recovery0), (keys, u, z, extra_data))
+        step, (particles, buffer0, recovery0), (keys, u, z, extra_data, propose_data))
     smoothed = smoother.assemble(delayed, smoother.flush(buffer, final.log_w)) if smoothing else mean
     return final, MCLTrace(mean, smoothed, n_eff, resampled, log_ev, injected)

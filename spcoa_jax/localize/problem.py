@@ -14,26 +14,36 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.localize.motion import OdometryNoise, make_noise
-from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, beam_skip,
+from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, Tempered, beam_skip,
                                        likelihood_field, likelihood_field_params)
 from spcoa_jax.world.grid import OccupancyGrid
 from spcoa_jax.world.stream import Stream
 
 # Fitted to SIGVerseV2's own stream by ``spcoa calibrate --data`` (localize/calibrate.py: the
-# 90 teaching scans, whose poses are exact, and the odometry over the gaps between them): the
-# dataset's sensor geometry is undocumented, so these are its measured parameters. α1 and α4
-# are not identifiable from the gaps (standard error above the value); they are set at the
-# level of the others.
-SIGVERSE_LF = dict(z_hit=0.524, z_rand=0.238, z_max=0.239, sigma_hit=0.041)
-SIGVERSE_FOV_DEG, SIGVERSE_CENTRE_DEG, SIGVERSE_OFFSET_M = 51.46, 2.39, 0.013
-SIGVERSE_NOISE = (0.003, 0.055, 0.0035, 0.001)
+# 90 teaching scans, whose positions are exact, at the loader's headings there, and the odometry
+# over the gaps between them): the dataset's sensor geometry is undocumented, so these are its
+# measured parameters. α1 and α4 are not identifiable from the gaps (standard error 1.4 and 1.0
+# times the value) and are kept as fitted.
+SIGVERSE_LF = dict(z_hit=0.525, z_rand=0.237, z_max=0.239, sigma_hit=0.0353)
+SIGVERSE_FOV_DEG, SIGVERSE_CENTRE_DEG, SIGVERSE_OFFSET_M = 49.32, 0.70, 0.018
+SIGVERSE_NOISE = (0.0013, 0.0141, 0.0027, 0.0004)
 # SIGVerseV2's map lacks what its sensor sees most (table tops, the kitchen counter 0.45 m in
 # front of the mapped wall, the TV stand): a beam that fewer than 70 % of the particles explain
 # (endpoint within 7.6 cm of a mapped obstacle, where the fitted field's log-density is 0) is
 # skipped. Never forced back on: whole scans of unmapped furniture are common there, and the
 # forced full update is what pulled the filter off (mean error 3.9 m with amcl's 0.9 vs 0.72 m
-# without, seed 0). Chosen on seed 0 of the stream, among min_explained 0.3 / 0.5 / 0.7.
+# without, seed 0). Chosen on seed 0 of the stream, among min_explained 0.3 / 0.5 / 0.7, and
+# kept when rechecked against the exact truth at the teaching steps with the calibration and
+# weight below (seeds 0-1, error 0.270 / 0.258 / 0.279 m for 0.5 / 0.7 / 0.9).
 SIGVERSE_BEAM_SKIP = dict(skip_distance=0.076, min_explained=0.7, max_skipped=1.0)
+SIGVERSE_WEIGHT = 0.25
+"""Weight of a SIGVerseV2 scan's log-likelihood (:class:`sensor.Tempered`): its 64 beams err
+together (one unmapped counter or sofa, one heading error), and scored as independent they pull
+the filter to where one scan happens to fit best. Chosen against the exact truth at the teaching
+steps (as a user of the dataset can), seeds 0-1: mean teaching error 0.281 / 0.258 / 0.242 m
+and teaching EAR 0.867 / 0.917 / 0.911 for weights 1, 1/4, 1/8 (1/8 spread 0.20-0.28 m between
+the seeds); with the earlier calibration and its α divided by 4, 1/4 and 1/16 gave 0.300 and
+0.289 m against 0.327 m for 1."""
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
@@ -49,7 +59,8 @@ class Problem(NamedTuple):
     test_sentences: the held-out utterance (hiragana) spoken at each teaching step when
     localizing with learned concepts ("ここ わ ** だ よ", never used in learning);
     beam_skip: (skip_distance, min_explained, max_skipped) of :func:`sensor.beam_skip`, or None
-    for the plain likelihood field (:func:`sensor_model` builds the one to use)."""
+    for the plain likelihood field; weight: [] the scan log-likelihood's weight
+    (:class:`sensor.Tempered`), or None for 1 (:func:`sensor_model` builds the model to use)."""
 
     grid: OccupancyGrid
     sensor: RangeSensor
@@ -60,14 +71,17 @@ class Problem(NamedTuple):
     valid: np.ndarray
     test_sentences: tuple[str, ...]
     beam_skip: tuple | None = None
+    weight: jnp.ndarray | None = None
 
 
 def sensor_model(problem: Problem):
     """The sensor model p(z_t | x_t) MCL weights ``problem``'s particles with."""
     model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
-    if problem.beam_skip is None:
-        return model
-    return beam_skip(model, problem.lf_params, *problem.beam_skip)
+    if problem.beam_skip is not None:
+        model = beam_skip(model, problem.lf_params, *problem.beam_skip)
+    if problem.weight is not None:
+        model = Tempered(model, problem.weight)
+    return model
 
 
 def world_problem(world: str, seed: int, beam_stride: int = BUILTIN_BEAM_STRIDE) -> Problem:
@@ -101,7 +115,8 @@ def data_problem(path: str | Path) -> Problem:
                    make_noise(*SIGVERSE_NOISE), data.stream, np.asarray(data.teach_steps),
                    np.ones(data.stream.u.shape[0], bool), spoken,
                    tuple(jnp.float32(SIGVERSE_BEAM_SKIP[k]) for k in
-                         ("skip_distance", "min_explained", "max_skipped")))
+                         ("skip_distance", "min_explained", "max_skipped")),
+                   jnp.float32(SIGVERSE_WEIGHT))
 
 
 def sigverse_fitted_sensor(sensor: RangeSensor) -> RangeSensor:

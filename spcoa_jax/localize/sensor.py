@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -83,6 +83,11 @@ class LikelihoodField(NamedTuple):
         # sin a_b)/res, shared by all particles: an endpoint is then four multiply-adds, and the
         # [M, B] layout keeps the particle-major loop that XLA vectorizes (7x faster than [M,B,2]).
         sensor, inv = self.sensor, self.inv_res
+        # The barrier keeps XLA from fusing the particles' producer (in MCL the motion model's
+        # random draws) into the [M, B] loops below, where it would be recomputed for every
+        # beam: a whole SIGVerseV2 MCL step (1,000 particles, 64 beams) 0.70 -> 0.55 ms, and
+        # 6.4 -> 1.5 ms with beam skipping, whose two reductions over [M, B] fused worse.
+        x = jax.lax.optimization_barrier(x)
         beam_a = z * inv * jnp.cos(sensor.angles)
         beam_b = z * inv * jnp.sin(sensor.angles)
         c, s = jnp.cos(x[:, 2]), jnp.sin(x[:, 2])
@@ -120,13 +125,28 @@ class BeamSkip(NamedTuple):
 
     def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
         """log p(z_t | x_t) [M] over the beams that are kept (max-range readings always are)."""
-        log_p = self.field.beam_log_likelihood(z, x)
+        # materialized once: it has two consumers, the per-beam vote and the per-particle sum
+        log_p = jax.lax.optimization_barrier(self.field.beam_log_likelihood(z, x))
         returned = z < self.field.sensor.max_range
         explained = jnp.mean(log_p >= self.near_log_p, axis=0)
         skip = returned & (explained < self.min_explained)
         lost = jnp.sum(skip) > self.max_skipped * jnp.maximum(jnp.sum(returned), 1)
         keep = ~skip | lost
         return jnp.sum(jnp.where(keep[None, :], log_p, 0.0), axis=1)
+
+
+class Tempered(NamedTuple):
+    """p(z_t | x_t)^weight of any sensor model: a scan of B neighbouring beams, whose errors are
+    correlated (the same unmapped object, the same heading error), carries the evidence of
+    fewer independent beams than B, and scoring them as independent makes the weights
+    overconfident; weight 1/k counts the scan as B/k beams."""
+
+    model: Any
+    weight: jnp.ndarray
+
+    def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """weight · log p(z_t | x_t) [M]."""
+        return self.weight * self.model.log_likelihood(z, x)
 
 
 def beam_skip(field: LikelihoodField, params: LikelihoodFieldParams, skip_distance: float = 0.1,

@@ -48,24 +48,38 @@ Stream ``stream_data/test000_{ut,xt,xst,zt}.csv``, 6,712 rows (cm):
   facing a wall, matches to a few cm and pins the geometry.
 
 The ``Stream`` built from this: ``u`` the odometry increments of the odometry poses, ``z`` in m,
-``x0`` the odometry pose before ``u[0]`` and ``x_true`` the odometry poses shifted by the
-correction X_true - odometry at the teaching steps, interpolated linearly in time (held
-constant before the first and after the last teaching). It is exact at teaching steps and raises
-the scans' inlier fraction at other steps from 0.26 to 0.40; the heading is the odometry
-heading. Without ``Correct_position_X_true`` it is the odometry itself.
+``x0`` the pose before ``u[0]`` and ``x_true`` the pseudo-truth of :func:`interpolate_truth`:
+over each gap between consecutive teachings the odometry's own path (poses and headings) turned
+and scaled about its start so that it ends on the next true position; before the first and
+after the last teaching the nearest gap's transform carries on (it fixes ``x0``, the start
+of tracking). It is exact in position at teaching steps, and its heading there is the
+odometry's turned by the gap's rotation.
 
 How far to trust it between teachings: the odometry's error is mostly a slowly drifting
-heading. Over each gap between consecutive teachings the true displacement is the odometry's
-turned counter-clockwise by -3.6..4.9 deg (median 0.3) up to step 2,000 and by 3..12 deg
-(median 6.9) after step 4,500, consistently from gap to gap, while its length is right (length
-ratio median 1.000). A turned path swings the correction back and forth between teachings (up to
-55 cm within 110 steps, 4,564 -> 4,675), which a linear interpolation misses. And the map lacks
-what the sensor sees at several teaching places: at the kitchen (kt/dd) the scans at the exact
+heading. Over each gap the true displacement is the odometry's turned counter-clockwise by
+-3.6..4.9 deg (median 0.3) up to step 2,000 and by 3..12 deg (median 6.9) after step 4,500,
+consistently from gap to gap, while its length is right (length ratio 0.97-1.05, median
+1.000; every gap's odometry moves 0.61 m or more, so the turn is well defined). A turned path
+swings the correction back and forth between teachings (up to 55 cm within 110 steps,
+4,564 -> 4,675), which a correction interpolated linearly in time (this loader's earlier
+pseudo-truth) misses: turning instead moves the pseudo-truth by 3.0 cm on average, 21 cm at
+most, and the scans between teachings fit the map better at it (mean per-beam log-likelihood
+of the fitted field -0.583 -> -0.551, beam endpoints within the field's 7.6 cm "explained"
+distance 0.559 -> 0.572 of the returns; the odometry itself: -1.158, 0.322). What stays
+uncertain is the turn's course *within* a gap (taken constant). And the map lacks what the
+sensor sees at several teaching places: at the kitchen (kt/dd) the scans at the exact
 positions show a flat face 0.45 m in front of the mapped wall (the counter), at the tables a
 top over the mapped legs. A clean view pins the beam fan: the first scans face the wall at
 x = 2.5 m squarely, and r_b = D / cos(a_b) fits beams 9-58 to 0.26 cm rms (integer readings
 allow 0.29) with a 46.7 deg fan centred at -0.3 deg, Euclidean ranges (a pinhole fan, uniform
 in tan a, fits equally: 45.5 deg).
+
+Timing of the scans: the scan of row t + 1 fits the pose after control t better than the scan
+of row t does (explained fraction 0.598 vs 0.574 over all steps, 0.577 vs 0.494 on
+rotation-only steps, where a step turns the fan by 5 deg), so a scan may be taken before its
+row's control is carried out. The stream keeps the rows paired as the files give them: MCL on
+SIGVerseV2 with the scans moved one row earlier tracked no better (teaching-step error 0.459 vs
+0.435 m, 2 seeds, with the sensor and motion calibration of that time).
 
 Other layouts the loader accepts (detected by the files present and their column counts):
 positions as ``x, y`` / ``step, x, y`` in cm or ``x, y, sin, cos`` / ``step, x, y, sin, cos`` in
@@ -337,15 +351,47 @@ def build_stream(controls: np.ndarray, xy: np.ndarray, ranges: np.ndarray,
     u = odometry_increments(np.vstack([x0[None], odom]).astype(np.float32), min_trans=MIN_TRANS)
     truth = odom.copy()
     if x_true is not None and teach_steps is not None:
-        t = np.arange(len(odom))
-        shift = x_true - odom[teach_steps, :2]
-        order = np.argsort(teach_steps)
-        for k in range(2):
-            truth[:, k] += np.interp(t, teach_steps[order], shift[order, k])
-        x0 = x0 + np.array([*(truth[0, :2] - odom[0, :2]), 0.0])
+        truth = interpolate_truth(np.vstack([x0[None], odom]), teach_steps + 1, x_true)
+        x0, truth = truth[0], truth[1:]
     stream = Stream(np.asarray(u, np.float32), ranges.astype(np.float32),
                     truth.astype(np.float32), x0.astype(np.float32))
     return odom.astype(np.float32), stream
+
+
+def interpolate_truth(odom: np.ndarray, known: np.ndarray, x_known: np.ndarray,
+                      min_length: float = 0.1) -> np.ndarray:
+    """Poses [T, 3] through known positions ``x_known [K, 2]`` at rows ``known [K]`` of the
+    odometry poses ``odom [T, 3]``: each stretch of odometry between consecutive known rows
+    turned and scaled about its start onto the true displacement (poses and headings alike),
+    the first and last transforms extended before and after the known rows.
+
+    Odometry that drifts by a slowly turning heading reaches the second known position along a
+    path that is its own, turned; a linearly interpolated correction instead cuts the corner.
+    A stretch whose odometry moves less than ``min_length`` (m) has no direction to turn, and
+    its correction is interpolated linearly in time instead.
+    """
+    order = np.argsort(known)
+    known, x_known = np.asarray(known)[order], np.asarray(x_known, np.float64)[order]
+    odom = np.asarray(odom, np.float64)
+    if len(known) < 2:
+        shift = x_known[0] - odom[known[0], :2] if len(known) else np.zeros(2)
+        return odom + np.array([*shift, 0.0])
+    t = np.arange(len(odom))
+    # stretch k runs over rows (known[k], known[k+1]]; rows outside take the nearest stretch
+    k = np.clip(np.searchsorted(known, t, side="left") - 1, 0, len(known) - 2)
+    a, b = known[k], known[k + 1]
+    v = odom[known[1:], :2] - odom[known[:-1], :2]
+    w = x_known[1:] - x_known[:-1]
+    v_c, w_c = v[:, 0] + 1j * v[:, 1], w[:, 0] + 1j * w[:, 1]
+    turned = np.abs(v_c) >= min_length
+    similarity = np.where(turned, w_c / np.where(turned, v_c, 1.0), 1.0)[k]
+    rel = (odom[:, 0] - odom[a, 0]) + 1j * (odom[:, 1] - odom[a, 1])
+    frac = np.clip((t - a) / np.maximum(b - a, 1), 0.0, 1.0)
+    # linear fallback: the end-point mismatch of the plain shift, spread over the stretch
+    miss = (w_c - v_c)[k] * np.where(turned[k], 0.0, frac)
+    pos = (x_known[k, 0] + 1j * x_known[k, 1]) + similarity * rel + miss
+    yaw = _wrap(odom[:, 2] + np.angle(similarity))
+    return np.column_stack([pos.real, pos.imag, yaw])
 
 
 def _align(codes: tuple[str, ...], n_blocks: int, block_size: int, path: Path) -> np.ndarray:
