@@ -9,9 +9,9 @@ recompile or waste memory. What is heavy (the forward sums over a lattice) stays
 One ``Restaurants`` holds one level of a hierarchy: ``H`` contexts (restaurants) sharing a
 discount ``d`` and strength ``theta`` (Teh 2006), over ``D`` dishes. Per-dish counts are dense
 [H, D] arrays (for vectorized look-ups) where that is small, and only the seating dictionary
-where it is not (a word bigram: one context per word type; a trigram: contexts numbered as they
-are first used, so their totals grow on demand); there, the served (context, dish) pairs also
-sit in flat slot arrays (``served``), so a lattice finds the n-grams it can use with one look-up.
+where it is not (a word bigram: one context per word type); there, the served (context, dish)
+pairs also sit in flat slot arrays (``served``), so a lattice finds the bigrams it can use with
+one look-up.
 """
 
 from __future__ import annotations
@@ -46,10 +46,7 @@ class Restaurants:
 
     def predictive1(self, h: int, w: int, base: float) -> float:
         """Scalar p(w | h), read from the seating (any storage)."""
-        dishes = self.tables.get(h)
-        if dishes is None:  # an empty context is its parent
-            return base
-        sizes = dishes.get(w, ())
+        sizes = self.tables.get(h, {}).get(w, ())
         return ((sum(sizes) - self.d * len(sizes) + (self.theta + self.d * int(self.t_total[h])) * base)
                 / (self.theta + int(self.c_total[h])))
 
@@ -80,10 +77,6 @@ class Restaurants:
 
     def add(self, rng, h: int, w: int, base_w: float) -> bool:
         """Seat a customer for dish ``w``; True when it opened a table (the parent gets one too)."""
-        if h >= self.c_total.size:
-            grow = max(h + 1 - self.c_total.size, self.c_total.size, 64)
-            self.c_total = np.concatenate([self.c_total, np.zeros(grow, np.int64)])
-            self.t_total = np.concatenate([self.t_total, np.zeros(grow, np.int64)])
         sizes = self.tables.setdefault(h, {}).setdefault(w, [])
         k = _draw(rng, [n - self.d for n in sizes], (self.theta + self.d * self.t_total[h]) * base_w) if sizes else 0
         slot = self._slot_of(h, w)
