@@ -31,9 +31,9 @@ from spcoa_jax.concepts.hyper import Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.localize.command import localize, proposal_hook
+from spcoa_jax.localize.command import localize, proposal_hook, test_run_start
 from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
-from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
+from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
                                         data_problem, sensor_model)
 from spcoa_jax.localize.sensor import likelihood_field_params
@@ -251,11 +251,7 @@ def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_par
     at ``step``. The stream (cut to a window holding ``step``) turns into steps that change
     nothing after step − 1 and after ``step``; with the run's own key this is exactly the
     state of :func:`~spcoa_jax.localize.command.localize` at those steps."""
-    k_init, k_run = jax.random.split(key)
-    if global_start:
-        start = particles_uniform(k_init, problem.grid, num_particles)
-    else:
-        start = particles_at(problem.stream.x0, num_particles)
+    k_run, start = test_run_start(key, problem, num_particles, global_start)
     model = sensor_model(problem)
     t = jnp.arange(problem.stream.u.shape[0])
 

@@ -64,11 +64,7 @@ def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None
     concepts ``theta`` and the utterances ``spoken``, concept-aided MCL, which with
     ``concept_proposal`` > 0 also replaces up to that fraction of the particles at each
     utterance by draws from p(x | O_t, Θ) (:func:`concept_mcl.concept_proposal`)."""
-    k_init, k_run = jax.random.split(key)
-    if global_start:
-        start = particles_uniform(k_init, problem.grid, num_particles)
-    else:
-        start = particles_at(problem.stream.x0, num_particles)
+    k_run, start = test_run_start(key, problem, num_particles, global_start)
     model = sensor_model(problem)
     extra = None if theta is None else concept_log_likelihood
     _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise, config,
@@ -76,6 +72,16 @@ def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None
                    **proposal_hook(theta, spoken, concept_proposal))
     x_true = problem.stream.x_true
     return localization_error(trace.mean, x_true), localization_error(trace.smoothed, x_true)
+
+
+def test_run_start(key, problem: Problem, num_particles: int, global_start: bool):
+    """(the run's MCL key, its initial particles): uniform over free space (global
+    localization) or all at the known start pose; one split of ``key``, so every consumer of a
+    run's key (:func:`localize`, the runner's Fig. 11 re-runs) starts from the same cloud."""
+    k_init, k_run = jax.random.split(key)
+    if global_start:
+        return k_run, particles_uniform(k_init, problem.grid, num_particles)
+    return k_run, particles_at(problem.stream.x0, num_particles)
 
 
 def proposal_hook(theta, spoken, concept_proposal: float) -> dict:
