@@ -201,6 +201,38 @@ def test_map_prior_drops_poses_off_the_free_cells(world, model):
     np.testing.assert_allclose(np.exp(np.asarray(ignored.log_w)), 1 / len(x), rtol=1e-5)
 
 
+def test_a_cloud_wholly_off_the_free_cells_restarts_uniform(world, model):
+    """``restart_lost``: a cloud that is all in the wall and off the map has left every pose the
+    map allows; it restarts uniform over the free cells (each in the room, spread over it).
+    A cloud with one particle on a free cell keeps going; without the option nothing moves."""
+    from spcoa_jax.localize.mcl import Particles
+    from spcoa_jax.world.grid import free_mask, world_to_cell
+
+    lost = jnp.asarray(np.tile([[0.01, 1.5, 0.0], [-1.0, 1.0, 0.0], [2.0, 9.0, 0.0]],
+                               (200, 1)), jnp.float32)
+    start = lambda x: Particles(x, jnp.full(len(x), -np.log(len(x)), jnp.float32))
+    u = jnp.zeros((1, 3))
+    z = jnp.full((1, SENSOR.angles.shape[0]), SENSOR.max_range)
+    still = make_noise(0.0, 0.0, 0.0, 0.0)
+    config = MCLConfig(ess_threshold=0.0, restart_lost=True)
+    final, trace = mcl(jax.random.key(0), start(lost), u, z, model, still, config, grid=world)
+    x = np.asarray(final.x)
+    rc = np.asarray(world_to_cell(world, jnp.asarray(x[:, :2])))
+    assert np.asarray(free_mask(world))[rc[:, 0], rc[:, 1]].all()
+    # uniform over the free area: the x-coordinates' mean and spread are the room's (4 m wide,
+    # walls and the two blocks aside), within 5 standard errors of 600 draws
+    assert abs(x[:, 0].mean() - 2.0) < 5 * 1.1 / np.sqrt(len(x)) + 0.05
+    assert 0.9 < x[:, 0].std() < 1.25
+    assert float(trace.injected[0]) == 1.0
+    kept = lost.at[0].set(jnp.asarray([2.0, 1.5, 0.0]))
+    final, trace = mcl(jax.random.key(0), start(kept), u, z, model, still, config, grid=world)
+    np.testing.assert_allclose(np.asarray(final.x), np.asarray(kept), atol=1e-3)
+    assert float(trace.injected[0]) == 0.0
+    final, _ = mcl(jax.random.key(0), start(lost), u, z, model, still,
+                   config._replace(restart_lost=False), grid=world)
+    np.testing.assert_allclose(np.asarray(final.x), np.asarray(lost), atol=1e-3)
+
+
 def _named_places(stream, steps):
     """Θ of one concept per step in ``steps``, a tight Gaussian (σ = 0.1 m) at the robot's true
     position there, each with its own word; and the utterances naming them at those steps."""

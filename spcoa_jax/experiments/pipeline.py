@@ -31,7 +31,7 @@ from spcoa_jax.concepts.hyper import Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.localize.command import localize, proposal_hook, test_run_start
+from spcoa_jax.localize.command import localize, proposal_hook, test_run_config, test_run_start
 from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
@@ -252,6 +252,7 @@ def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_par
     nothing after step − 1 and after ``step``; with the run's own key this is exactly the
     state of :func:`~spcoa_jax.localize.command.localize` at those steps."""
     k_run, start = test_run_start(key, problem, num_particles, global_start)
+    run_config = test_run_config(config, global_start)
     model = sensor_model(problem)
     t = jnp.arange(problem.stream.u.shape[0])
 
@@ -260,7 +261,7 @@ def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_par
         u = jnp.where(live[:, None], problem.stream.u, 0.0)
         z = jnp.where(live[:, None], problem.stream.z, problem.sensor.max_range)
         spoken = Utterances(heard & live, O)
-        final, _ = mcl(k_run, start, u, z, model, problem.noise, config,
+        final, _ = mcl(k_run, start, u, z, model, problem.noise, run_config,
                        extra=concept_log_likelihood, extra_params=theta, extra_data=spoken,
                        grid=problem.grid, **proposal_hook(theta, spoken, concept_proposal))
         return final

@@ -67,7 +67,8 @@ def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None
     k_run, start = test_run_start(key, problem, num_particles, global_start)
     model = sensor_model(problem)
     extra = None if theta is None else concept_log_likelihood
-    _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise, config,
+    _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise,
+                   test_run_config(config, global_start),
                    extra=extra, extra_params=theta, extra_data=spoken, grid=problem.grid,
                    **proposal_hook(theta, spoken, concept_proposal))
     x_true = problem.stream.x_true
@@ -82,6 +83,12 @@ def test_run_start(key, problem: Problem, num_particles: int, global_start: bool
     if global_start:
         return k_run, particles_uniform(k_init, problem.grid, num_particles)
     return k_run, particles_at(problem.stream.x0, num_particles)
+
+
+def test_run_config(config: MCLConfig, global_start: bool) -> MCLConfig:
+    """The test run's MCL settings: a globally localizing filter has no known pose to hold on
+    to, so it restarts when its cloud has left the free cells (``MCLConfig.restart_lost``)."""
+    return config._replace(restart_lost=True) if global_start else config
 
 
 def proposal_hook(theta, spoken, concept_proposal: float) -> dict:

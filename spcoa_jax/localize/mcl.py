@@ -26,9 +26,13 @@ free cells and exp(``MCLConfig.off_free_log_p``) ≈ 0 elsewhere: a robot never 
 furniture or off the map. Without it a cloud that settled on a wrong mode walks through walls
 and off the map (the likelihood field scores an off-map pose no worse than a wrong on-map one),
 and its mean ends up metres outside the room. The predicted weights are normalized after the
-prior (the motion model's normalizer), so a cloud that is off the free cells as a whole keeps
-its relative weights (there is no better particle to give the weight to), and the evidence
-stays that of the measurements alone.
+prior (the motion model's normalizer), so the evidence stays that of the measurements alone.
+A cloud that is off the free cells as a whole has no particle left that the map allows: its
+predicted belief has (numerically) no mass where a robot can be. With ``restart_lost`` the
+filter then knows it is lost and restarts from the prior p(x | m), uniform over the free
+cells (global localization again); without it the cloud keeps its relative weights and
+walks on through walls and off the map (a wrong mode's cloud does this whenever the
+odometry drives it into a wall).
 
 A proposal hook (``propose``) adds particles from an outside source of evidence, e.g. the pose
 distribution of a heard place name (sensor-resetting / mixture MCL): at a step where it
@@ -88,6 +92,8 @@ class MCLConfig(NamedTuple):
     inject_std: tuple = (0.3, 0.3, 0.3)  # "local": std of fresh poses (m, m, rad)
     evidence_scale: float = 1.0  # w_avg = p(z_t | past)^(1/scale); the number of beams: per beam
     off_free_log_p: float = -1e4  # log p(x | m) off the free cells, with a grid; 0: map ignored
+    restart_lost: bool = False  # with the map prior: a cloud wholly off the free cells restarts
+                                # uniform over them (global localization; see the module doc)
 
 
 class MCLTrace(NamedTuple):
@@ -97,7 +103,7 @@ class MCLTrace(NamedTuple):
     ``mean`` when lag = 0); ess: [T] before resampling; resampled: [T] bool; log_evidence: [T]
     log p(z_t, extra_t | past), the increment of the run's marginal log-likelihood;
     injected: [T] fraction of the particles replaced by recovery poses plus that replaced by
-    proposal poses.
+    proposal poses (1 at a restart, ``restart_lost``).
     """
 
     mean: jnp.ndarray
@@ -231,11 +237,21 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, gr
             take = jax.random.uniform(k_take, (num,)) < prop_rate
             x = jnp.where(take[:, None], proposed, x)
             log_w = jnp.where(take, -jnp.log(jnp.float32(num)), log_w)  # the average weight
+        lost = jnp.bool_(False)
         if map_prior:
             # the prediction p(x_t | z_1:t-1, m), normalized, so that the evidence below stays
             # that of the step's measurements, which augmented MCL's averages track
             log_w = log_w + map_log_prior(free, grid, x, config.off_free_log_p)
-            log_w = log_w - jax.scipy.special.logsumexp(log_w)
+            log_on_free = jax.scipy.special.logsumexp(log_w)
+            log_w = log_w - log_on_free
+            if config.restart_lost:
+                # no particle on a free cell: the weights sum to ~exp(off_free_log_p)
+                lost = log_on_free < 0.5 * config.off_free_log_p
+                k_lost = jax.random.fold_in(key_t, 2)  # folded: the other draws stay as they were
+                x, log_w = jax.lax.cond(
+                    lost, lambda: (sample_free_poses(k_lost, grid, num),
+                                   jnp.full((num,), -jnp.log(jnp.float32(num)))),
+                    lambda: (x, log_w))
         log_w = log_w + sensor_model.log_likelihood(z_t, x) + extra(extra_params, data_t, x)
         log_evidence = jax.scipy.special.logsumexp(log_w)
         finite = jnp.isfinite(log_evidence)
@@ -265,6 +281,7 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, gr
             rate = jnp.mean(replace)  # the fraction actually replaced, for the trace
         if proposing:
             rate = rate + jnp.mean(take)
+        rate = jnp.where(lost, 1.0, rate)
         out = (mean, delayed, n_eff, n_eff < threshold * num, log_evidence, rate)
         return (Particles(x_next, log_w_next), buffer, recovery), out
 
