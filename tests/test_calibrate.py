@@ -16,10 +16,11 @@ from scipy import stats
 
 from spcoa_jax.localize import calibrate
 from spcoa_jax.localize.calibrate import (boundary_distance, fit_motion, fit_motion_segments,
-                                          fit_sensor, increment_log_likelihood,
+                                          fit_sensor, fit_short_sensor, increment_log_likelihood,
                                           smooth_log_likelihood, table_log_likelihood)
 from spcoa_jax.localize.motion import add_odometry_noise, compose, make_noise
-from spcoa_jax.localize.sensor import likelihood_field_params, make_sensor
+from spcoa_jax.localize.sensor import (beam_params, likelihood_field_params, make_sensor,
+                                       ray_caster, sample_beam_model, short_params)
 from spcoa_jax.world.scenario import DEFAULT_ODOMETRY_NOISE, DEFAULT_SCAN_NOISE, DEFAULT_SENSOR, make_trial
 
 INIT = make_noise(0.1, 0.1, 0.1, 0.1)
@@ -96,6 +97,27 @@ def test_geometry_gradient_exists_only_in_the_smooth_field(room, scans):
     assert float(jax.jit(jax.grad(smooth))(fov)) > 0.0
 
 
+@pytest.mark.parametrize("z_short", [0.3, 0.0])
+def test_short_fit_recovers_the_short_readings_of_beam_model_scans(room, scans, z_short):
+    """Scans drawn from the beam model at the room's exact poses with short readings of weight
+    z_short and rate 2/m (or none). Of 6,400 beams the short fraction has binomial std 0.006;
+    random readings before z* (z_rand·z*/max range, at most 0.05) can pass for short ones and
+    short ones that land at a wall for hits, hence 0.03, and a rate within 20 %."""
+    _, x = scans
+    truth = beam_params(z_hit=0.9 - z_short, z_short=z_short, z_max=0.05, z_rand=0.05,
+                        sigma_hit=0.03, lambda_short=2.0)
+    expected = ray_caster(room.grid).expected_ranges(room.sensor, x)
+    z = sample_beam_model(jax.random.key(5), expected, truth, room.sensor.max_range)
+    params, short, _, before, after = fit_short_sensor(
+        room.grid, z, x, room.sensor, likelihood_field_params(), short_params(0.1, 1.0), steps=300)
+    assert abs(float(short.z_short) - z_short) < 0.03
+    if z_short > 0:
+        assert abs(float(short.lambda_short) - 2.0) < 0.4
+    assert float(short.range_bias) == 0.0  # given, not fitted
+    assert float(params.z_hit + params.z_rand + params.z_max) == pytest.approx(1.0, abs=1e-5)
+    assert float(after) > float(before)
+
+
 def _synthetic_pairs(key, n):
     """Known true motions and odometry drawn from them by the project's noise model."""
     k_u, k_x, k_noise = jax.random.split(key, 3)
@@ -160,3 +182,17 @@ def test_command_prints_the_fitted_values(room, monkeypatch, capsys):
     assert out["sensor_log_lik_per_beam_after"] > out["sensor_log_lik_per_beam_before"]
     assert out["table_log_lik_per_beam_after"] > out["table_log_lik_per_beam_before"]
     assert out["motion_log_lik_after"] > out["motion_log_lik_before"]
+    assert "z_short" not in out
+
+
+def test_command_fits_short_readings_on_request(room, monkeypatch, capsys):
+    monkeypatch.setattr("spcoa_jax.world.scenario.make_trial", lambda *a, **k: room)
+    parser = argparse.ArgumentParser()
+    calibrate.add_arguments(parser)
+    args = parser.parse_args(["--world", "room", "--steps", "100", "--scans", "100", "--short",
+                              "--range-bias", "0.05", "--json"])
+    assert calibrate.main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert 0.0 < out["z_short"] < 1.0 and out["lambda_short"] > 0.0
+    assert out["range_bias"] == pytest.approx(0.05)
+    assert out["sensor_log_lik_per_beam_after"] > out["sensor_log_lik_per_beam_before"]

@@ -7,8 +7,9 @@ import pytest
 from scipy import integrate, ndimage, stats
 
 from spcoa_jax.localize.sensor import (
-    BeamModel, beam_log_density, beam_params, likelihood_field, likelihood_field_params,
-    make_sensor, ray_caster, sample_beam_model)
+    BeamModel, ShortReadings, beam_log_density, beam_params, likelihood_field,
+    likelihood_field_params, make_sensor, range_lookup, ray_caster, sample_beam_model,
+    short_log_density, short_params)
 from spcoa_jax.world.grid import distance_field, make_grid
 
 RES = 0.05
@@ -210,3 +211,55 @@ def test_tempered_model_scales_the_log_likelihood_and_flattens_the_weights(box):
         return w.sum() ** 2 / (w ** 2).sum()
 
     assert ess(0.25 * full) > 2 * ess(full)
+
+
+def test_short_density_is_the_truncated_exponential():
+    """Oracle: scipy's truncexpon on [0, z*] (shape λ z*, scale 1/λ); zero mass beyond z*."""
+    lam, expected = 1.7, 1.3
+    z = np.linspace(0.01, 2.0, 50)
+    got = np.asarray(short_log_density(jnp.asarray(z, jnp.float32), jnp.float32(expected), lam))
+    want = stats.truncexpon.logpdf(z, lam * expected, scale=1 / lam)
+    inside = z <= expected
+    np.testing.assert_allclose(got[inside], want[inside], rtol=1e-5, atol=1e-5)
+    assert np.all(np.isneginf(got[~inside]))
+    # an expected range of 0 (a pose inside an obstacle) has no short readings, and no NaN
+    assert np.isneginf(float(short_log_density(jnp.float32(0.5), jnp.float32(0.0), lam)))
+
+
+def test_short_readings_mix_the_field_with_short_mass_before_the_mapped_face(box):
+    """Oracle: (1 - w)·exp(field) + w·truncexpon(z; z* + bias), per beam, with z* from the
+    model's own lookup table (the table is tested against exact casts in test_range_table)."""
+    sensor = make_sensor(beams=8, fov=np.pi, max_range=4.0)
+    lf = likelihood_field_params(z_hit=0.8, z_rand=0.15, z_max=0.05, sigma_hit=0.1)
+    field = likelihood_field(box, sensor, lf)
+    w, lam, bias = 0.2, 0.8, 0.1
+    model = ShortReadings(field, range_lookup(box, sensor, headings=90), short_params(w, lam, bias))
+    rng = np.random.default_rng(2)
+    x = jnp.asarray(np.column_stack([rng.uniform(-0.8, 2.8, 12), rng.uniform(-0.3, 2.3, 12),
+                                     rng.uniform(-3, 3, 12)]), jnp.float32)
+    z = jnp.asarray(np.r_[rng.uniform(0.1, 3.9, 7), 4.0], jnp.float32)  # the last one: no return
+    got = np.asarray(model.beam_log_likelihood(z, x), np.float64)
+    log_lf = np.asarray(field.beam_log_likelihood(z, x), np.float64)
+    expected = np.asarray(model.lookup.expected_ranges(sensor, x), np.float64) + bias
+    zz = np.broadcast_to(np.asarray(z, np.float64), expected.shape)
+    short = np.where(zz <= expected, stats.truncexpon.pdf(zz, lam * expected, scale=1 / lam), 0.0)
+    want = np.log((1 - w) * np.exp(log_lf) + w * short)
+    want[:, -1] = np.log(1 - w) + log_lf[:, -1]
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(np.asarray(model.log_likelihood(z, x)), got.sum(1), rtol=1e-5)
+
+
+def test_short_readings_favour_a_reading_before_the_wall_over_one_through_it(box):
+    """At a pose 1 m short of the east wall's face, a reading of 0.6 m lies before the face and
+    one of 1.4 m beyond it (off the map); the field scores both as the same miss (both far
+    beyond σ_hit of any boundary), the short component only the first."""
+    sensor = make_sensor(beams=1, fov=0.0, max_range=4.0)
+    lf = likelihood_field_params(z_hit=0.8, z_rand=0.15, z_max=0.05, sigma_hit=0.05)
+    field = likelihood_field(box, sensor, lf)
+    model = ShortReadings(field, range_lookup(box, sensor, headings=36), short_params(0.2, 0.5))
+    pose = jnp.array([[2.0 - RES, 1.0 + RES / 2, 0.0]])
+    before, through = (float(model.log_likelihood(jnp.array([r]), pose)[0]) for r in (0.6, 1.4))
+    lf_before, lf_through = (float(field.log_likelihood(jnp.array([r]), pose)[0]) for r in (0.6, 1.4))
+    assert lf_before == pytest.approx(lf_through, abs=1e-6)
+    assert before > through + 0.5

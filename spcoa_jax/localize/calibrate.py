@@ -14,6 +14,11 @@ cell centres; the table value is the interpolant at the centre of each cell, so 
 agree up to the sub-cell position of the endpoint, and the before/after values of the table model
 are reported beside the fitted ones.
 
+With short readings (:class:`~spcoa_jax.localize.sensor.ShortReadings`, ``--short``) the weight
+z_short and rate λ_short of the short component are fitted too; its expected ranges are cast
+exactly at the scan poses and the current geometry, without a gradient (the cast range is
+piecewise constant in the geometry, as the table is), so the field term alone moves the geometry.
+
 Motion. With exact poses at every step (a built-in world), the fit maximizes
 Σ_t log p(x_t | x_{t-1}, u_t, α), scored as the odometry's likelihood given the known motion
 (:func:`increment_log_likelihood` says why that and not :func:`motion_log_density`). SIGVerseV2's
@@ -45,8 +50,10 @@ import optax
 
 from spcoa_jax.localize.motion import (OdometryNoise, compose, make_noise, noise_std,
                                        odometry_increments, wrap_angle)
-from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, boundary_distance,
-                                       likelihood_field, likelihood_field_params)
+from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, ShortParams,
+                                       boundary_distance, likelihood_field,
+                                       likelihood_field_params, mix_short, ray_caster,
+                                       short_params)
 from spcoa_jax.world.grid import OccupancyGrid
 
 SUPERSAMPLE = 2
@@ -148,16 +155,57 @@ def fit_sensor(grid: OccupancyGrid, z: jnp.ndarray, x: jnp.ndarray, sensor: Rang
       (weights normalized) and ``RangeSensor``, and the mean per-beam log-likelihood of the
       smoothed model before and after.
     """
+    params, _, geometry, before, after = _fit_sensor(grid, z, x, sensor, init, None, steps,
+                                                     learning_rate)
+    return params, geometry, before, after
+
+
+@partial(jax.jit, static_argnames=("steps",))
+def fit_short_sensor(grid: OccupancyGrid, z: jnp.ndarray, x: jnp.ndarray, sensor: RangeSensor,
+                     init: LikelihoodFieldParams, short: ShortParams, steps: int = 500,
+                     learning_rate: float = 0.02):
+    """:func:`fit_sensor` for the likelihood field with short readings (:class:`ShortReadings`):
+    z_short and λ_short are fitted with the rest. The expected ranges z* are cast exactly at the
+    current geometry; they enter without a gradient (the field term carries the geometry's).
+
+    Returns:
+      (params, short, sensor, log_lik_before, log_lik_after).
+    """
+    return _fit_sensor(grid, z, x, sensor, init, short, steps, learning_rate)
+
+
+class ShortFit(NamedTuple):
+    """Unconstrained short-reading parameters: logit of z_short and log λ_short."""
+
+    logit: jnp.ndarray
+    log_lambda: jnp.ndarray
+
+
+def _fit_sensor(grid, z, x, sensor, init, short, steps, learning_rate):
+    """The sensor fit, with the short-reading component when ``short`` (its start) is given."""
     distance = boundary_distance(grid)
+    caster = ray_caster(grid)
+
+    def unpack(fit):
+        params, geometry = _from_fit(fit[0], sensor)
+        if short is None:
+            return params, None, geometry
+        return params, short._replace(z_short=jax.nn.sigmoid(fit[1].logit),
+                                      lambda_short=jnp.exp(fit[1].log_lambda)), geometry
 
     def loss(fit):
-        params, geometry = _from_fit(fit, sensor)
-        return -jnp.mean(smooth_log_likelihood(distance, grid, params, geometry, z, x))
+        params, short_p, geometry = unpack(fit)
+        log_p = smooth_log_likelihood(distance, grid, params, geometry, z, x)
+        if short_p is not None:
+            expected = caster.expected_ranges(jax.lax.stop_gradient(geometry), x)
+            log_p = mix_short(log_p, z, expected, short_p, sensor.max_range)
+        return -jnp.mean(log_p)
 
-    start = _to_fit(init, sensor)
+    start = (_to_fit(init, sensor),
+             None if short is None else ShortFit(jnp.log(short.z_short) - jnp.log1p(-short.z_short),
+                                                 jnp.log(short.lambda_short)))
     fit = _adam(loss, start, steps, learning_rate)
-    params, geometry = _from_fit(fit, sensor)
-    return params, geometry, -loss(start), -loss(fit)
+    return (*unpack(fit), -loss(start), -loss(fit))
 
 
 def table_log_likelihood(grid: OccupancyGrid, sensor: RangeSensor, params: LikelihoodFieldParams,
@@ -330,6 +378,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "at the teaching steps only (biased, see the module docstring)")
     parser.add_argument("--fov-deg", type=float, default=None,
                         help="initial field of view (default: the source's sensor)")
+    parser.add_argument("--short", action="store_true",
+                        help="fit the likelihood field with short readings (z_short, lambda_short "
+                             "with the rest; sensor.ShortReadings)")
+    parser.add_argument("--range-bias", type=float, default=0.0,
+                        help="with --short: metres past the cast range where the short readings "
+                             "end (ShortParams.range_bias, not fitted; default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
@@ -361,7 +415,14 @@ def main(args: argparse.Namespace) -> int:
     T = stream.u.shape[0]
     scans = known if known is not None else np.unique(np.linspace(0, T - 1, min(args.scans, T)).astype(int))
     z, x = stream.z[scans], stream.x_true[scans]
-    params, fitted, before, after = fit_sensor(grid, z, x, sensor, init, steps=args.steps)
+    short_data = {}
+    if args.short:
+        params, short, fitted, before, after = fit_short_sensor(
+            grid, z, x, sensor, init, short_params(range_bias=args.range_bias), steps=args.steps)
+        short_data = {"z_short": float(short.z_short), "lambda_short": float(short.lambda_short),
+                      "range_bias": float(short.range_bias)}
+    else:
+        params, fitted, before, after = fit_sensor(grid, z, x, sensor, init, steps=args.steps)
     noise0 = make_noise(*INIT_NOISE)
     if known is None:
         x_old = jnp.concatenate([stream.x0[None], stream.x_true[:-1]])
@@ -376,7 +437,7 @@ def main(args: argparse.Namespace) -> int:
     fov, centre, _ = _geometry(fitted)
     result = {
         "source": args.world or str(args.data), "scans": int(len(scans)), "beams": int(z.shape[1]),
-        "z_hit": z_hit, "z_rand": z_rand, "z_max": z_max, "sigma_hit": sigma,
+        "z_hit": z_hit, "z_rand": z_rand, "z_max": z_max, "sigma_hit": sigma, **short_data,
         "fov_deg": float(np.rad2deg(fov)), "angle_offset_deg": float(np.rad2deg(centre)),
         "sensor_offset_x_m": float(fitted.offset[0]),
         **{f"alpha{i + 1}": float(a) for i, a in enumerate(motion.noise.alpha)},

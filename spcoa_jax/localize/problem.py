@@ -14,8 +14,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.localize.motion import OdometryNoise, make_noise
-from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, Tempered, beam_skip,
-                                       likelihood_field, likelihood_field_params)
+from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeLookup, RangeSensor,
+                                       ShortParams, ShortReadings, Tempered, beam_skip,
+                                       likelihood_field, likelihood_field_params, range_lookup,
+                                       short_params)
 from spcoa_jax.world.grid import OccupancyGrid
 from spcoa_jax.world.stream import Stream
 
@@ -44,6 +46,18 @@ steps (as a user of the dataset can), seeds 0-1: mean teaching error 0.281 / 0.2
 and teaching EAR 0.867 / 0.917 / 0.911 for weights 1, 1/4, 1/8 (1/8 spread 0.20-0.28 m between
 the seeds); with the earlier calibration and its α divided by 4, 1/4 and 1/16 gave 0.300 and
 0.289 m against 0.327 m for 1."""
+SIGVERSE_SHORT_LF = dict(z_hit=0.614, z_rand=0.111, z_max=0.276, sigma_hit=0.0355)
+SIGVERSE_SHORT = dict(z_short=0.135, lambda_short=0.051, range_bias=0.15)
+"""The likelihood field with short readings (:class:`sensor.ShortReadings`) on SIGVerseV2,
+``data_problem(short_readings=True)``: z_short, λ_short and the field's weights fitted on the 90
+teaching scans (:func:`calibrate.fit_short_sensor`, geometry as above, 500 Adam steps). The
+returns at the exact teaching poses peak 4-12 cm *beyond* the cast range (the map draws its
+obstacles thicker than the sensor sees them), so the short region ends 0.15 m past z*, beyond
+that peak; with z* itself as the end (range_bias 0) MCL lost the robot (2.0 m, dev seeds
+100-101). λ_short fits to almost 0: unmapped things are met at any range, not mostly near the
+robot. Not the default: it replaces beam skipping (LF alone without skipping: 2.19 m on dev
+seeds 100-101, with short readings 0.30 m) but does not beat it (0.27 m), and a refit with
+λ 0.028, z_short 0.150 lost the robot again (2.85 m): see the report of issue 2."""
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
@@ -60,7 +74,9 @@ class Problem(NamedTuple):
     localizing with learned concepts ("ここ わ ** だ よ", never used in learning);
     beam_skip: (skip_distance, min_explained, max_skipped) of :func:`sensor.beam_skip`, or None
     for the plain likelihood field; weight: [] the scan log-likelihood's weight
-    (:class:`sensor.Tempered`), or None for 1 (:func:`sensor_model` builds the model to use)."""
+    (:class:`sensor.Tempered`), or None for 1; short: ``ShortParams`` of the short-reading
+    component (:class:`sensor.ShortReadings`) and ranges: its ray-cast lookup table, or None
+    for neither (:func:`sensor_model` builds the model to use)."""
 
     grid: OccupancyGrid
     sensor: RangeSensor
@@ -72,11 +88,17 @@ class Problem(NamedTuple):
     test_sentences: tuple[str, ...]
     beam_skip: tuple | None = None
     weight: jnp.ndarray | None = None
+    short: ShortParams | None = None
+    ranges: RangeLookup | None = None
 
 
 def sensor_model(problem: Problem):
     """The sensor model p(z_t | x_t) MCL weights ``problem``'s particles with."""
     model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
+    if problem.short is not None:
+        if problem.beam_skip is not None:
+            raise ValueError("a Problem takes short readings or beam skipping, not both")
+        model = ShortReadings(model, problem.ranges, problem.short)
     if problem.beam_skip is not None:
         model = beam_skip(model, problem.lf_params, *problem.beam_skip)
     if problem.weight is not None:
@@ -99,8 +121,10 @@ def world_problem(world: str, seed: int, beam_stride: int = BUILTIN_BEAM_STRIDE)
                    np.ones(trial.stream.u.shape[0], bool), spoken)
 
 
-def data_problem(path: str | Path) -> Problem:
-    """The stream of a SpCoDataset folder (SIGVerseV2's; true poses exact at teaching steps)."""
+def data_problem(path: str | Path, short_readings: bool = False) -> Problem:
+    """The stream of a SpCoDataset folder (SIGVerseV2's; true poses exact at teaching steps),
+    weighted by the likelihood field with beam skipping, or with ``short_readings`` by the
+    likelihood field with short readings (``SIGVERSE_SHORT``) and no skipping."""
     from spcoa_jax.errors import SpcoaError
     from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
     from spcoa_jax.world.layouts import held_out_sentence
@@ -111,12 +135,18 @@ def data_problem(path: str | Path) -> Problem:
         raise SpcoaError("the dataset has no stream_data/ to localize on", path=path)
     names = [data.place_names[label][0] for label in np.asarray(data.labels)]
     spoken = tuple(held_out_sentence(syllables_to_kana(romaji_to_syllables(n))) for n in names)
-    return Problem(data.grid, sigverse_fitted_sensor(data.sensor), likelihood_field_params(**SIGVERSE_LF),
-                   make_noise(*SIGVERSE_NOISE), data.stream, np.asarray(data.teach_steps),
-                   np.ones(data.stream.u.shape[0], bool), spoken,
-                   tuple(jnp.float32(SIGVERSE_BEAM_SKIP[k]) for k in
-                         ("skip_distance", "min_explained", "max_skipped")),
-                   jnp.float32(SIGVERSE_WEIGHT))
+    sensor = sigverse_fitted_sensor(data.sensor)
+    problem = Problem(data.grid, sensor, likelihood_field_params(**SIGVERSE_LF),
+                      make_noise(*SIGVERSE_NOISE), data.stream, np.asarray(data.teach_steps),
+                      np.ones(data.stream.u.shape[0], bool), spoken,
+                      tuple(jnp.float32(SIGVERSE_BEAM_SKIP[k]) for k in
+                            ("skip_distance", "min_explained", "max_skipped")),
+                      jnp.float32(SIGVERSE_WEIGHT))
+    if not short_readings:
+        return problem
+    return problem._replace(lf_params=likelihood_field_params(**SIGVERSE_SHORT_LF), beam_skip=None,
+                            short=short_params(**SIGVERSE_SHORT),
+                            ranges=range_lookup(data.grid, sensor))
 
 
 def sigverse_fitted_sensor(sensor: RangeSensor) -> RangeSensor:

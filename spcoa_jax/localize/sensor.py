@@ -6,10 +6,12 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from kernels.raycast import cast_rays, pad_table
 from kernels.distance import edt
-from spcoa_jax.world.grid import OccupancyGrid, distance_field, occupied_mask
+from kernels.range_table import RangeTable, range_table
+from spcoa_jax.world.grid import OccupancyGrid, distance_field, free_mask, occupied_mask
 
 
 class RangeSensor(NamedTuple):
@@ -252,6 +254,29 @@ def ray_caster(grid: OccupancyGrid, distance: jnp.ndarray | None = None) -> RayC
     return RayCaster(pad_table(distance, OPEN_OUTSIDE), grid.origin[:2], grid.resolution)
 
 
+class RangeLookup(NamedTuple):
+    """Expected ranges read from a ray-cast lookup table (:mod:`kernels.range_table`) instead of
+    cast per particle: the ray starts at its cell's centre and its heading snaps to the nearest
+    of the table's bins."""
+
+    table: RangeTable
+
+    def expected_ranges(self, sensor: RangeSensor, x: jnp.ndarray) -> jnp.ndarray:
+        """Ranges [..., B] seen from poses ``x[..., 3]``, as :meth:`RayCaster.expected_ranges`."""
+        start, _ = beam_directions(sensor, x)
+        heading = x[..., 2:3] + sensor.angles
+        return self.table.lookup(start[..., None, :], heading)
+
+
+def range_lookup(grid: OccupancyGrid, sensor: RangeSensor, headings: int = 360) -> RangeLookup:
+    """The lookup table of ``grid`` for ``sensor``'s max range, cast from the free cells (MCL's
+    map prior keeps particles on them), in ``headings`` bins: 1° bins put a 2.5 m range's
+    endpoint within 2.2 cm of the exact one across the ray."""
+    caster = ray_caster(grid)
+    return RangeLookup(range_table(caster.dist_table, caster.origin_xy, caster.resolution, headings,
+                                   sensor.max_range, cells=np.asarray(free_mask(grid))))
+
+
 def beam_log_density(z: jnp.ndarray, expected: jnp.ndarray, params: BeamParams, max_range):
     """Per-beam log p(z | z*) of the four-part beam mixture.
 
@@ -306,3 +331,69 @@ class BeamModel(NamedTuple):
     def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
         expected = self.caster.expected_ranges(self.sensor, x)
         return jnp.sum(beam_log_density(z, expected, self.params, self.sensor.max_range), -1)
+
+
+# ----------------------------------------------------------------------------------------------
+# Likelihood field with short readings
+
+
+class ShortParams(NamedTuple):
+    """z_short: [] weight of the short-reading component in (0, 1); lambda_short: [] its rate
+    (1/m), Probabilistic Robotics eq. 6.7; range_bias: [] metres by which returns run past the
+    mapped face (a map whose obstacles are drawn thicker than they are), added to z*."""
+
+    z_short: jnp.ndarray
+    lambda_short: jnp.ndarray
+    range_bias: jnp.ndarray
+
+
+def short_params(z_short=0.1, lambda_short=1.0, range_bias=0.0) -> ShortParams:
+    return ShortParams(jnp.float32(z_short), jnp.float32(lambda_short), jnp.float32(range_bias))
+
+
+def short_log_density(z: jnp.ndarray, expected: jnp.ndarray, lambda_short) -> jnp.ndarray:
+    """log p_short(z | z*): the exponential on [0, z*] normalized by 1 - exp(-λ z*) (eq. 6.7);
+    -inf beyond z* (and everywhere when z* = 0, a pose inside an obstacle)."""
+    lam = lambda_short
+    log_norm = jnp.log(-jnp.expm1(-lam * jnp.maximum(expected, 1e-6)))
+    inside = (z <= expected) & (expected > 0)
+    return jnp.where(inside, jnp.log(lam) - lam * z - log_norm, -jnp.inf)
+
+
+class ShortReadings(NamedTuple):
+    """The likelihood field mixed with the beam model's short readings, per beam
+    (1 - z_short)·p_LF(z | x) + z_short·p_short(z | z*(x)).
+
+    A map that lacks furniture the sensor sees (SIGVerseV2's sofa, TV stand, counter, table
+    tops) makes readings shorter than the map's expected range z*. The likelihood field scores
+    such a reading by where its endpoint lands, so a pose that puts it next to some mapped wall
+    wins; the short component gives a reading before the first mapped obstacle along the beam
+    density of its own, and none to one that passes through a mapped obstacle, the one case the
+    likelihood field cannot tell apart from a hit. z* comes from a ray-cast lookup table.
+    """
+
+    field: LikelihoodField
+    lookup: RangeLookup
+    params: ShortParams
+
+    def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] for one scan ``z [B]`` and particles ``x [M, 3]``."""
+        return jnp.sum(self.beam_log_likelihood(z, x), axis=1)
+
+    def beam_log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """Per-beam log p(z_tb | x_t) [M, B]."""
+        expected = self.lookup.expected_ranges(self.field.sensor, x)
+        return mix_short(self.field.beam_log_likelihood(z, x), z[None], expected, self.params,
+                         self.field.sensor.max_range)
+
+
+def mix_short(log_lf: jnp.ndarray, z: jnp.ndarray, expected: jnp.ndarray, params: ShortParams,
+              max_range) -> jnp.ndarray:
+    """Per-beam log of (1 - z_short)·p_LF + z_short·p_short from the field's per-beam
+    ``log_lf``, the readings ``z`` and expected ranges ``expected`` (broadcastable)."""
+    w = params.z_short
+    kept = jnp.log1p(-w) + log_lf
+    expected = jnp.where(expected > 0, expected + params.range_bias, 0.0)
+    mixed = jnp.logaddexp(kept, jnp.log(w) + short_log_density(z, expected, params.lambda_short))
+    # a max-range reading is no short reading: the field's z_max term alone
+    return jnp.where(z >= max_range, kept, mixed)
