@@ -263,3 +263,18 @@ def test_short_readings_favour_a_reading_before_the_wall_over_one_through_it(box
     lf_before, lf_through = (float(field.log_likelihood(jnp.array([r]), pose)[0]) for r in (0.6, 1.4))
     assert lf_before == pytest.approx(lf_through, abs=1e-6)
     assert before > through + 0.5
+
+
+def test_a_problem_with_short_readings_weights_by_them(box):
+    from spcoa_jax.localize.problem import sensor_model, world_problem
+
+    problem = world_problem("room", 0)
+    short = problem._replace(short=short_params(0.1, 0.5, 0.1),
+                             ranges=range_lookup(problem.grid, problem.sensor, headings=36))
+    model = sensor_model(short)
+    assert isinstance(model, ShortReadings)
+    z, x = problem.stream.z[10], problem.stream.x_true[10:11]
+    ll = float(model.log_likelihood(z, x)[0])
+    assert np.isfinite(ll) and ll != float(sensor_model(problem).log_likelihood(z, x)[0])
+    with pytest.raises(ValueError, match="not both"):
+        sensor_model(short._replace(beam_skip=(0.1, 0.5, 0.9)))

@@ -51,13 +51,20 @@ SIGVERSE_SHORT = dict(z_short=0.135, lambda_short=0.051, range_bias=0.15)
 """The likelihood field with short readings (:class:`sensor.ShortReadings`) on SIGVerseV2,
 ``data_problem(short_readings=True)``: z_short, λ_short and the field's weights fitted on the 90
 teaching scans (:func:`calibrate.fit_short_sensor`, geometry as above, 500 Adam steps). The
-returns at the exact teaching poses peak 4-12 cm *beyond* the cast range (the map draws its
-obstacles thicker than the sensor sees them), so the short region ends 0.15 m past z*, beyond
-that peak; with z* itself as the end (range_bias 0) MCL lost the robot (2.0 m, dev seeds
-100-101). λ_short fits to almost 0: unmapped things are met at any range, not mostly near the
-robot. Not the default: it replaces beam skipping (LF alone without skipping: 2.19 m on dev
-seeds 100-101, with short readings 0.30 m) but does not beat it (0.27 m), and a refit with
-λ 0.028, z_short 0.150 lost the robot again (2.85 m): see the report of issue 2."""
+returns at the exact teaching poses peak 7.4 cm *beyond* the cast range in every direction and
+at every range (median of z - z* over |z - z*| < 0.25 m; 95th percentile 0.16 m): the map's
+one-cell walls lie in front of the faces the sensor sees. So the short region ends 0.15 m past
+z*, beyond that peak; ending it at z* (range_bias 0) lost the robot (2.0 m, dev seeds 100-101).
+λ_short fits to almost 0: unmapped things are met at any range, not mostly near the robot.
+
+Not the default. It does the job of beam skipping (the field alone without skipping: 2.19 m on
+dev seeds 100-101) and where it keeps track it beats it (seeds 1-4: 0.15-0.22 m, EAR 0.88-0.96),
+but at steps 1,472-1,482 the robot turns to face an unmapped object that fills 56-60 of the 64
+beams where the map is open, and there it loses the robot in 3 of 10 seeds (2.8-3.3 m) and
+half of it in 2 more: over seeds 0-9 mean error 1.20 m (median 0.49), EAR 0.66, against the
+default's 0.274 m / 0.864. Neither beam skipping on top (0.25-0.36 m on seeds 0, 1, 3, 5-7),
+local injection (augmented MCL, lost on seeds 0, 1, 5, 7) nor a scan weight of 1/8 (seed 7
+still lost) made it reliable."""
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
