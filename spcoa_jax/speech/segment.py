@@ -15,7 +15,7 @@
 The forward pass is vectorized with numpy: each utterance's candidate words (lattice paths of
 up to ``max_word`` syllables, within ``beam`` nats of the best path of that start and length)
 are enumerated once; a draw scores all of them at once and sums over segmentations with one
-small linear solve over the lattice nodes and the few words that start a bigram the model has
+small triangular solve over the lattice nodes and the few words that start a bigram the model has
 seen.
 """
 
@@ -26,6 +26,7 @@ from typing import NamedTuple, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.linalg.lapack import dtrtrs
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.lattice import Lattice, best_path, chain
@@ -177,7 +178,7 @@ def sample_words(rng, model: WordModel, cand: Candidates, beta: float = 1.0, amw
     factors p(k | j) = lambda_j p1(k) + delta_jk, where delta is non-zero only for bigrams
     other utterances use: the first term sums at the nodes, A(n) = sum of lambda_j alpha_j over
     the words ending at n, and the words that start a seen bigram keep their own alpha. One
-    linear solve over [A, alpha_seen] is the exact forward sum; ``phi`` is a node potential that
+    triangular solve over [A, alpha_seen] is the exact forward sum; ``phi`` is a node potential that
     keeps it near 1 and cancels out of every draw.
     """
     n = cand.viterbi.size
@@ -203,10 +204,17 @@ def sample_words(rng, model: WordModel, cand: Candidates, beta: float = 1.0, amw
     rows = np.concatenate([e, e[k], n + 1 + pos_k[k_seen], np.arange(n + 1, size)])
     cols = np.concatenate([s, col_j, col_j[k_seen], s[seen]])
     vals = np.concatenate([lam * Ep, lam[k] * Ed, Ed[k_seen], Ep[seen]])
-    m = np.bincount(rows * (size + 1) + cols, weights=vals, minlength=size * (size + 1)).reshape(size, size + 1)
+    # in topological order (a seen word's own alpha just before its end node; ``seen`` is sorted
+    # by end) the system is unit lower-triangular: forward substitution of non-negative terms is
+    # exact, where a general solve loses precision or fails as the weights spread over decades
+    e_seen = e[seen]
+    rank = np.concatenate([np.arange(n + 1) + np.searchsorted(e_seen, np.arange(n + 1), "right"),
+                           e_seen + np.arange(seen.size), [size]])
+    m = np.bincount(rank[rows] * (size + 1) + rank[cols], weights=vals,
+                    minlength=size * (size + 1)).reshape(size, size + 1)
     b = m[:, size].copy()
-    b[0] += lam_ctx[q]
-    x = np.linalg.solve(np.eye(size) - m[:, :size], b)
+    b[rank[0]] += lam_ctx[q]
+    x = dtrtrs(np.eye(size) - m[:, :size], b, lower=1, unitdiag=1)[0][rank[:size]]
     a_j = np.where(j >= 0, x[np.minimum(col_j, size - 1)], 1.0)
     alpha = np.maximum(Ep * x[s] + np.bincount(k, weights=Ed * a_j, minlength=s.size), 0.0)
     # backward: the predecessor j of word w has weight lambda_j alpha_j p1(w) + alpha_j delta_jw;
