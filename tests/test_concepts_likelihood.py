@@ -17,7 +17,7 @@ from spcoa_jax.errors import SpcoaError
 # jitted once here: the eager op-by-op dispatch of these small graphs costs seconds per test
 best_word = jax.jit(likelihood.best_word)
 log_likelihood = jax.jit(likelihood.log_likelihood)
-log_p_O_given_x = jax.jit(likelihood.log_p_O_given_x, static_argnames="conditional")
+log_p_O_given_x = jax.jit(likelihood.log_p_O_given_x)
 mi_word_weights = jax.jit(mi_word_weights, static_argnames="K")
 
 
@@ -54,6 +54,41 @@ def test_eq23_matches_brute_force():
     assert np.isfinite(np.asarray(far)).all()
     cond = log_p_O_given_x(theta, jnp.zeros(5), xy, conditional=True)
     np.testing.assert_allclose(np.asarray(cond), 0.0, atol=1e-5)  # an empty bag is certain
+
+
+def test_robust_speech_likelihood_against_brute_force():
+    """ε-mixture with the position-free marginal, conditional and joint, in float64 against
+    scipy: (1 − ε) p(O | x) + ε p(O), that times p(x) for the joint, ε = 0 the plain values;
+    p(O | Θ) is the joint's integral over x (Σ_l π_l p(O | W_l)); and no position loses more
+    than log(1 + (1 − ε)/ε · max_l p(O | W_l) / p(O)) against another, even far from every
+    place."""
+    theta = _theta(2)
+    O_t = jnp.array([0.0, 2.0, 0.0, 1.0, 0.0])
+    xy = jnp.array([[0.0, 0.0], [1.0, -0.5], [-2.0, 1.5], [40.0, -30.0]])
+    t = jax.tree.map(lambda a: np.asarray(a, np.float64), theta)
+    O = np.asarray(O_t, np.float64)
+    p_O_l = np.exp(t.log_W @ O)                                          # p(O | W_l)
+    p_O = float(np.exp(t.log_pi) @ p_O_l)
+    np.testing.assert_allclose(float(likelihood.log_p_O(theta, O_t)), np.log(p_O), rtol=1e-5)
+    for x in np.asarray(xy[:3], np.float64):
+        pos = np.array([sum(np.exp(t.log_phi[l, k]) * stats.multivariate_normal(t.mu[k], t.Sigma[k]).pdf(x)
+                            for k in range(4)) for l in range(3)])           # p(x | C = l)
+        p_x = float(np.exp(t.log_pi) @ pos)
+        cond = float((np.exp(t.log_pi) * pos) @ p_O_l) / p_x
+        for eps in (0.0, 0.1, 0.5):
+            robust = (1 - eps) * cond + eps * p_O
+            got_c = float(log_p_O_given_x(theta, O_t, jnp.asarray(x[None], jnp.float32), True, eps)[0])
+            got_j = float(log_p_O_given_x(theta, O_t, jnp.asarray(x[None], jnp.float32), False, eps)[0])
+            np.testing.assert_allclose([got_c, got_j], [np.log(robust), np.log(robust * p_x)],
+                                       rtol=1e-4, atol=1e-4)
+    # ε = 0 is eq. 23's value bit for bit (the joint and the conditional)
+    np.testing.assert_array_equal(np.asarray(log_p_O_given_x(theta, O_t, xy, False, 0.0)),
+                                  np.asarray(likelihood.log_p_O_given_x(theta, O_t, xy)))
+    eps = 0.1
+    bound = np.log1p((1 - eps) / eps * p_O_l.max() / p_O)
+    got = np.asarray(log_p_O_given_x(theta, O_t, xy, True, eps))
+    assert np.isfinite(got).all() and got.max() - got.min() <= bound + 1e-5
+    assert np.all(got >= np.log(eps * p_O) - 1e-5)
 
 
 def test_best_word_and_data_likelihood():

@@ -119,10 +119,13 @@ def _two_place_theta():
 def test_concepts_pick_the_mode_that_geometry_cannot():
     """Known answer: with a sensor that sees nothing, global MCL's cloud stays uniform and its
     mean stays at the room's centre (1.2-1.4 m from the robot); hearing "ここ わ げんかん だ よ"
-    on the first step weights the particles by eq. 23, whose two modes (げんかん here, ごみばこ
-    at the mirror place) differ by W's factor 90, so the estimate moves to げんかん's place:
-    within a few cm of the robot in every trial, with the same keys; and so it does with the
-    concept proposal (``concept_proposal=0.5``) on top."""
+    on the first step weights the particles by p(O_t | x, Θ) (ε = 0), whose two places (げんかん here,
+    ごみばこ at the mirror place) differ by W's factor 90. Eq. 23 as printed (the joint) also
+    holds the position density of the places, so the estimate moves onto げんかん's Gaussian:
+    within a few cm of the robot in every trial, with the same keys, and so it does with the
+    concept proposal (``concept_proposal=0.5``) on top. The conditional says which place, not
+    where in it: the cloud keeps the half of the room that is げんかん's, whose weighted mean
+    is 0.27 m from the robot."""
     from spcoa_jax.localize.command import localize
     from spcoa_jax.localize.mcl import MCLConfig
 
@@ -131,12 +134,14 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     steps = problem.valid.shape[0]
     spoken = utterances(steps, problem.teach_steps, problem.test_sentences, vocab)
     keys = jax.random.split(jax.random.key(3), 8)
-    def run(th, sp, fraction=0.0):
+    def run(th, sp, fraction=0.0, conditional=False):
         return np.asarray(jax.vmap(lambda k: localize(
             k, arrays_only(problem), th, sp, num_particles=1000, config=MCLConfig(),
-            global_start=True, concept_proposal=fraction)[0])(keys))
+            global_start=True, concept_proposal=fraction, conditional=conditional,
+            speech_epsilon=0.0)[0])(keys))
 
     plain, aided, proposed = run(None, None), run(theta, spoken), run(theta, spoken, 0.5)
+    conditional = run(theta, spoken, conditional=True)
     assert np.isfinite(plain).all() and np.isfinite(aided).all() and np.isfinite(proposed).all()
     centre = np.linalg.norm(np.asarray(problem.stream.x_true)[:, :2] - [1.0, 1.5], axis=1)
     # a uniform cloud of 1,000 particles has its mean within ~4 cm of the centre (3σ)
@@ -145,6 +150,9 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     assert aided.max() < 0.1
     # half the particles redrawn from p(x | O_t, Θ) at the utterance: more of them at げんかん
     assert proposed.max() < 0.1
+    # the centroid of げんかん's half (the side of the bisector of the two places) is 0.27 m
+    # from the robot; ~500 uniform particles put their mean within ~0.05 m of it
+    assert conditional.max() < 0.4 and conditional.min() > 0.15
 
 
 @pytest.mark.slow

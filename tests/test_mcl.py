@@ -228,7 +228,7 @@ def test_concept_proposal_recovers_where_reweighting_cannot(world, stream, model
     name (Algorithm 2) cannot bring back particles that are gone; the proposal puts up to half
     of the particles where the name says at each utterance, and every trial ends on the truth."""
     from spcoa_jax.localize.concept_mcl import (ConceptProposal, concept_log_likelihood,
-                                                concept_proposal)
+                                                concept_proposal, speech_evidence)
 
     theta, spoken = _named_places(stream, [5, 25])
     silent = spoken._replace(heard=jnp.zeros_like(spoken.heard))  # plain MCL, one compiled scan
@@ -239,8 +239,8 @@ def test_concept_proposal_recovers_where_reweighting_cannot(world, stream, model
             k_init, k_run = jax.random.split(key)
             start = particles_uniform(k_init, world, 200)
             _, trace = mcl(k_run, start, stream.u, stream.z, model, NOISE, grid=world,
-                           extra=concept_log_likelihood, extra_params=theta, extra_data=spoken,
-                           propose=concept_proposal, propose_data=spoken,
+                           extra=concept_log_likelihood, extra_params=speech_evidence(theta),
+                           extra_data=spoken, propose=concept_proposal, propose_data=spoken,
                            propose_params=ConceptProposal(theta, fraction))
             return localization_error(trace.mean, stream.x_true)[-20:].max()
         return jax.vmap(run)(jax.random.split(jax.random.key(7), 16))
@@ -249,6 +249,58 @@ def test_concept_proposal_recovers_where_reweighting_cannot(world, stream, model
                                    for s, f in ((silent, 0.0), (spoken, 0.0), (spoken, 0.5)))
     assert (plain > 0.3).sum() >= 10 and (reweighted > 0.3).sum() >= 10
     assert proposed.max() < 0.2
+
+
+def test_misheard_name_does_not_capture_the_cloud_a_correct_one_helps(world, stream, model):
+    """Known answer: the cloud starts half at the true pose and half at its mirror image through
+    the room's centre, which the off-centre pillars tell apart by ~0.6 nats a step (scans
+    tempered to 1/10), so plain MCL ends on the truth. At step 3 the robot hears the mirror
+    place's word from a confident Θ (W = 1 − 1e-5): eq. 23 with ε = 0, joint or conditional,
+    takes 11.5 nats from the true half, no particle survives there, and every trial ends 2.3 m
+    off. With ε = 0.1 the name takes at most log(1 + 9 · 2) ≈ 2.9 nats, the true half keeps
+    particles, and the scans bring every trial back. The correct word with ε = 0.1 still
+    settles the cloud at once (≤ 0.05 m at the name, where plain MCL is still between the two)."""
+    from spcoa_jax.concepts.hyper import Theta
+    from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, speech_evidence
+    from spcoa_jax.localize.mcl import Particles
+    from spcoa_jax.localize.motion import wrap_angle
+    from spcoa_jax.localize.sensor import Tempered
+
+    T, s, M = stream.u.shape[0], 3, 400
+    centre = jnp.array([2.0, 1.5])
+    mirror = lambda x: jnp.concatenate([2 * centre - x[..., :2], wrap_angle(x[..., 2:] + jnp.pi)], -1)
+    x0 = jnp.asarray(stream.x0)
+    start = Particles(jnp.concatenate([jnp.tile(x0, (M // 2, 1)), jnp.tile(mirror(x0), (M // 2, 1))]),
+                      jnp.full(M, -np.log(M), jnp.float32))
+    here = stream.x_true[s, :2]
+    W = np.array([[1 - 1e-5, 1e-5], [1e-5, 1 - 1e-5]], np.float32)
+    theta = Theta(jnp.log(jnp.asarray(W)), jnp.stack([here, 2 * centre - here]),
+                  jnp.broadcast_to(0.01 * jnp.eye(2), (2, 2, 2)),
+                  jnp.log(jnp.asarray(np.eye(2) + 1e-30, jnp.float32)), jnp.full(2, -np.log(2.0)))
+    tempered = Tempered(model, jnp.float32(0.1))
+
+    @jax.jit
+    def errors(word, heard, epsilon, conditional):
+        O = jnp.zeros((T, 2)).at[s, word].set(1.0)
+        spoken = Utterances(jnp.zeros(T, bool).at[s].set(heard), O)
+
+        def run(key):
+            _, trace = mcl(key, start, stream.u, stream.z, tempered, NOISE, grid=world,
+                           extra=concept_log_likelihood, extra_data=spoken,
+                           extra_params=speech_evidence(theta, epsilon, conditional))
+            e = localization_error(trace.mean, stream.x_true)
+            return e[s], e[-20:].max()
+        return jax.vmap(run)(jax.random.split(jax.random.key(3), 8))
+
+    plain_at, plain_end = (np.asarray(a) for a in errors(0, False, 0.0, True))
+    assert plain_end.max() < 0.1 and plain_at.min() > 0.1
+    for conditional in (False, True):
+        _, captured = errors(1, True, 0.0, conditional)
+        assert np.asarray(captured).min() > 2.0
+    _, robust = errors(1, True, 0.1, True)
+    assert np.asarray(robust).max() < 0.1
+    helped, end = (np.asarray(a) for a in errors(0, True, 0.1, True))
+    assert helped.max() < 0.05 and end.max() < 0.1
 
 
 def test_concept_proposal_replaces_particles_only_where_the_cloud_disagrees(stream, model):

@@ -30,7 +30,7 @@ def log_position_given_concept(theta: Theta, xy):
     return logsumexp(log_gaussian(theta, xy)[:, None, :] + theta.log_phi[None, :, :], axis=-1)
 
 
-def log_p_O_given_x(theta: Theta, O_t, xy, conditional: bool = False):
+def log_p_O_given_x(theta: Theta, O_t, xy, conditional=False, epsilon=0.0):
     """[M] log p(O_t | x_m, Θ) of eq. 23 for one bag of words O_t [V] and positions xy [M, D].
 
     As in the paper, Σ_l p(O_t | W_l) Σ_k p(x | μ_k, Σ_k) φ_lk π_l, which is p(O_t, x | Θ) and
@@ -38,12 +38,28 @@ def log_p_O_given_x(theta: Theta, O_t, xy, conditional: bool = False):
     to give the proper conditional. The multinomial coefficient of O_t (constant in x) is omitted.
     The sums are swapped, Σ_k N(x | μ_k, Σ_k) Σ_l φ_lk π_l p(O_t | W_l), so the concept sum is
     done once per utterance, not per particle (MCL calls this for M particles every step).
+
+    ``epsilon`` > 0 is the robust model of a misrecognized utterance: with probability ε the
+    heard words carry no place information and are drawn from their marginal p(O_t | Θ)
+    (:func:`log_p_O`), so the conditional becomes (1 − ε) p(O_t | x, Θ) + ε p(O_t | Θ), and the
+    joint that times p(x | Θ). The conditional then weights no position below another by more
+    than log(1 + (1 − ε) / ε · max_l p(O_t | W_l) / p(O_t | Θ)). ``conditional`` and ``epsilon`` may
+    be arrays (they select by ``where``, so new values reuse compiled code); ε = 0 gives eq. 23's
+    value exactly.
     """
     log_n = log_gaussian(theta, xy)                                            # [M, K]
-    joint = logsumexp(log_n + log_index_weights(theta, O_t), axis=-1)
-    if conditional:
-        joint = joint - logsumexp(log_n + log_index_weights(theta, jnp.zeros_like(O_t)), axis=-1)
-    return joint
+    log_joint = logsumexp(log_n + log_index_weights(theta, O_t), axis=-1)
+    log_x = logsumexp(log_n + log_index_weights(theta, jnp.zeros_like(O_t)), axis=-1)
+    eps = jnp.asarray(epsilon, log_joint.dtype)
+    robust = jnp.logaddexp(jnp.log1p(-eps) + log_joint - log_x, jnp.log(eps) + log_p_O(theta, O_t))
+    return jnp.where(conditional, jnp.where(eps > 0, robust, log_joint - log_x),
+                     jnp.where(eps > 0, robust + log_x, log_joint))
+
+
+def log_p_O(theta: Theta, O_t):
+    """[] log p(O_t | Θ) = log Σ_l π_l p(O_t | W_l): eq. 23 integrated over x, what the words
+    say with no position (multinomial coefficient omitted, as there)."""
+    return logsumexp(theta.log_pi + theta.log_W @ O_t)
 
 
 def log_index_weights(theta: Theta, O_t):

@@ -90,6 +90,12 @@ class MCL:
     concept_proposal: float = 0.0  # > 0: at an utterance also draw up to this fraction of the
                              # particles from p(x | O_t, Θ) (beyond Algorithm 2; see
                              # localize/concept_mcl.py); 0: the paper's reweighting only
+    speech_likelihood: str = "conditional"  # the weight of a heard name: p(O_t | x, Θ)
+                             # ("conditional") or eq. 23 as printed, p(O_t, x | Θ) ("joint");
+                             # see concepts/likelihood.py
+    speech_epsilon: float = 0.1  # P(a heard name is misrecognized and says nothing of the place):
+                             # weight (1 - ε) p(O_t | x, Θ) + ε p(O_t | Θ); < 1 (see
+                             # localize/concept_mcl.py SPEECH_EPSILON)
 
 
 @dataclass(frozen=True)
@@ -117,13 +123,15 @@ _CHOICES = {
     "speech.methods": METHODS, "gibbs.models": MODELS,
     "gibbs.select": ("joint", "likelihood", "mi"), "gibbs.words": ("mi", "all"),
     "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
+    "mcl.speech_likelihood": ("conditional", "joint"),
 }
 _POSITIVE = {"experiment.trials", "experiment.batch", "speech.iterations", "gibbs.chains",
              "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles", "mcl.max_vocab",
              "distributed.num_processes", "gibbs.alpha", "gibbs.gamma", "gibbs.beta0",
              "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
 _NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "mcl.lag", "mcl.ess_threshold",
-                 "mcl.concept_proposal"}
+                 "mcl.concept_proposal", "mcl.speech_epsilon"}
+_BELOW_ONE = {"mcl.speech_epsilon"}
 
 
 _SECTIONS = {"experiment": Experiment, "world": World, "dataset": Dataset, "teaching": Teaching,
@@ -155,6 +163,8 @@ def _check_value(dotted: str, value: Any, default: Any, where) -> Any:
         raise SpcoaError(f"expected a value > 0, got {value!r}", path=where, key=dotted)
     if dotted in _NON_NEGATIVE and value < 0:
         raise SpcoaError(f"expected a value >= 0, got {value!r}", path=where, key=dotted)
+    if dotted in _BELOW_ONE and value >= 1:
+        raise SpcoaError(f"expected a value < 1, got {value!r}", path=where, key=dotted)
     return value
 
 

@@ -31,8 +31,8 @@ from spcoa_jax.concepts.hyper import Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.localize.command import localize, proposal_hook, test_run_start
-from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, utterances
+from spcoa_jax.localize.command import concept_hooks, localize, test_run_start
+from spcoa_jax.localize.concept_mcl import SPEECH_EPSILON, Utterances, utterances
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
                                         data_problem, sensor_model)
@@ -244,9 +244,11 @@ def run_key(config: Config, run: Run):
     return jax.random.fold_in(trial_key(config, run.trial), LOCALIZE)
 
 
-@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal"))
+@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal",
+                                   "speech_epsilon", "conditional"))
 def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_particles: int,
-                        config: MCLConfig, global_start: bool, concept_proposal: float = 0.0):
+                        config: MCLConfig, global_start: bool, concept_proposal: float = 0.0,
+                        speech_epsilon: float = SPEECH_EPSILON, conditional: bool = True):
     """Fig. 11: the particles of the concept-aided run just before and just after the utterance
     at ``step``. The stream (cut to a window holding ``step``) turns into steps that change
     nothing after step − 1 and after ``step``; with the run's own key this is exactly the
@@ -260,9 +262,9 @@ def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_par
         u = jnp.where(live[:, None], problem.stream.u, 0.0)
         z = jnp.where(live[:, None], problem.stream.z, problem.sensor.max_range)
         spoken = Utterances(heard & live, O)
-        final, _ = mcl(k_run, start, u, z, model, problem.noise, config,
-                       extra=concept_log_likelihood, extra_params=theta, extra_data=spoken,
-                       grid=problem.grid, **proposal_hook(theta, spoken, concept_proposal))
+        final, _ = mcl(k_run, start, u, z, model, problem.noise, config, grid=problem.grid,
+                       **concept_hooks(theta, spoken, concept_proposal, speech_epsilon,
+                                       conditional))
         return final
 
     return upto(step - 1), upto(step)
@@ -287,7 +289,9 @@ def localization_batch(config: Config, runs: list[Run]):
     keys = jnp.stack([run_key(config, r) for r in runs])
     static = dict(chunk=config.experiment.batch, num_particles=config.mcl.particles,
                   config=mcl_config(config), global_start=config.mcl.global_start,
-                  concept_proposal=config.mcl.concept_proposal)
+                  concept_proposal=config.mcl.concept_proposal,
+                  speech_epsilon=config.mcl.speech_epsilon,
+                  conditional=config.mcl.speech_likelihood == "conditional")
     rows = lambda ks: jax.tree.map(lambda a: a[np.asarray(ks)], (keys, batch))
     plain = [k for k, r in enumerate(runs) if r.theta is None]
     aided = [k for k, r in enumerate(runs) if r.theta is not None]

@@ -11,8 +11,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from spcoa_jax.localize.concept_mcl import (ConceptProposal, Utterances, concept_log_likelihood,
-                                            utterances)
+from spcoa_jax.errors import SpcoaError
+from spcoa_jax.localize.concept_mcl import (SPEECH_EPSILON, ConceptProposal, Utterances,
+                                            concept_log_likelihood, speech_evidence, utterances)
 from spcoa_jax.localize.concept_mcl import concept_proposal as concept_proposal_hook
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
@@ -50,26 +51,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "fraction of the particles (all of it when the cloud is away from where "
                         "the name says, none when it is there) by draws from p(x | O_t, Θ) "
                         "(sensor resetting; 0: the paper's Algorithm 2 reweighting only)")
+    parser.add_argument("--speech-likelihood", default="conditional", choices=["conditional", "joint"],
+                        help="with --concepts: weight particles at a name by p(O_t | x, Θ) "
+                        "(conditional, the default) or by eq. 23 as printed, p(O_t, x | Θ), "
+                        "which also pulls the cloud onto the teaching positions at every name")
+    parser.add_argument("--speech-epsilon", type=float, default=SPEECH_EPSILON, metavar="EPS",
+                        help="with --concepts: probability that a heard name is misrecognized "
+                        "and says nothing of the place (weight (1-ε) p(O_t | x, Θ) + ε p(O_t | Θ); "
+                        f"default {SPEECH_EPSILON})")
     parser.add_argument("--baseline", action="store_true",
                         help="with --concepts: also run plain MCL with the same keys and report "
                         "it under 'plain'")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
-@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal"))
+@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal",
+                                   "speech_epsilon", "conditional"))
 def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None, *,
              num_particles: int, config: MCLConfig, global_start: bool,
-             concept_proposal: float = 0.0):
+             concept_proposal: float = 0.0, speech_epsilon: float = SPEECH_EPSILON,
+             conditional: bool = True):
     """One MCL run of ``problem`` → (filtered errors [T], smoothed errors [T]); with learned
     concepts ``theta`` and the utterances ``spoken``, concept-aided MCL, which with
     ``concept_proposal`` > 0 also replaces up to that fraction of the particles at each
     utterance by draws from p(x | O_t, Θ) (:func:`concept_mcl.concept_proposal`)."""
     k_run, start = test_run_start(key, problem, num_particles, global_start)
     model = sensor_model(problem)
-    extra = None if theta is None else concept_log_likelihood
     _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise, config,
-                   extra=extra, extra_params=theta, extra_data=spoken, grid=problem.grid,
-                   **proposal_hook(theta, spoken, concept_proposal))
+                   grid=problem.grid, **concept_hooks(theta, spoken, concept_proposal,
+                                                      speech_epsilon, conditional))
     x_true = problem.stream.x_true
     return localization_error(trace.mean, x_true), localization_error(trace.smoothed, x_true)
 
@@ -84,12 +94,19 @@ def test_run_start(key, problem: Problem, num_particles: int, global_start: bool
     return k_run, particles_at(problem.stream.x0, num_particles)
 
 
-def proposal_hook(theta, spoken, concept_proposal: float) -> dict:
-    """``mcl``'s proposal keywords for concept-aided MCL with ``concept_proposal`` > 0."""
-    if theta is None or concept_proposal <= 0:
+def concept_hooks(theta, spoken, concept_proposal: float = 0.0,
+                  speech_epsilon: float = SPEECH_EPSILON, conditional: bool = True) -> dict:
+    """``mcl``'s hook keywords for concept-aided MCL (none with ``theta`` None): the speech
+    likelihood of :func:`concept_mcl.concept_log_likelihood` and, with ``concept_proposal`` > 0,
+    the proposal of :func:`concept_mcl.concept_proposal`."""
+    if theta is None:
         return {}
-    return dict(propose=concept_proposal_hook, propose_data=spoken,
-                propose_params=ConceptProposal(theta, jnp.float32(concept_proposal)))
+    hooks = dict(extra=concept_log_likelihood, extra_data=spoken,
+                 extra_params=speech_evidence(theta, speech_epsilon, conditional))
+    if concept_proposal > 0:
+        hooks.update(propose=concept_proposal_hook, propose_data=spoken,
+                     propose_params=ConceptProposal(theta, jnp.float32(concept_proposal)))
+    return hooks
 
 
 def world_test_problem(world: str, seed: int, trial: int,
@@ -130,9 +147,14 @@ def main(args: argparse.Namespace) -> int:
     keys = jax.vmap(lambda s: jax.random.fold_in(root, s))(jnp.arange(args.seeds))
     config = MCLConfig(resampler=args.resampler, ess_threshold=args.ess_threshold, lag=args.lag,
                        inject=args.inject)
+    if not 0.0 <= args.speech_epsilon < 1.0:
+        raise SpcoaError(f"--speech-epsilon must be in [0, 1), got {args.speech_epsilon}")
     run = jax.vmap(partial(localize, num_particles=args.particles, config=config,
                            global_start=args.global_start,
-                           concept_proposal=args.concept_proposal), in_axes=(0, 0, None, 0))
+                           concept_proposal=args.concept_proposal,
+                           speech_epsilon=args.speech_epsilon,
+                           conditional=args.speech_likelihood == "conditional"),
+                   in_axes=(0, 0, None, 0))
     theta, vocab, word_weights = None, (), None
     if args.concepts:
         from spcoa_jax.concepts.store import load_theta
@@ -157,6 +179,7 @@ def main(args: argparse.Namespace) -> int:
     result = {"source": args.world or str(args.data), "global": args.global_start,
               "particles": args.particles, "lag": args.lag, "ess_threshold": args.ess_threshold,
               "inject": args.inject, "concept_proposal": args.concept_proposal,
+              "speech_likelihood": args.speech_likelihood, "speech_epsilon": args.speech_epsilon,
               "test_run": bool(args.world and args.test_run), "concepts": args.concepts,
               **summarize(err, err_s, batch.valid, batch.teach_steps)}
     if theta is not None and args.baseline:

@@ -4,6 +4,23 @@ particle's weight is multiplied by p(O_t | x_t, Θ) of the learned spatial conce
 It plugs into :func:`spcoa_jax.localize.mcl.mcl` through the extra-likelihood hook, so MCL
 itself knows nothing of words.
 
+The weight is by default the proper conditional p(O_t | x_t, Θ) = Σ_l p(O_t | W_l)
+p(C_t = l | x_t, Θ), the likelihood that eq. 22 and line 7 of Algorithm 2 multiply in; eq. 23
+as printed (``conditional=False``) is the joint p(O_t, x_t | Θ) = p(O_t | x_t, Θ) p(x_t | Θ),
+whose extra factor, the density of the teaching positions, is a position prior that it
+multiplies in again at every utterance whatever was heard: 6-12 nats between a particle on a
+learned Gaussian and one elsewhere on SIGVerseV2, where those Gaussians are tight (σ 0.12-0.25 m
+across) and sit at the dataset's x_To, 0.24 m on average from the robot's true positions. In
+global localization the few particles at the true pose (8 of 1,000 at the first name of trial 7)
+lie off the Gaussians' centres, lose to particles on them with wrong headings, which the scans
+then remove, and with no particle left at the truth the cloud stays on a wrong place (5.5 m).
+The conditional is flat over a place's region and scores only what the words say: it tells
+which place, not where in it (the joint's precision when the name and the cloud agree is left to
+the scans). With ``epsilon`` > 0 the heard words may also be misrecognized ones that say nothing
+of the place (:func:`~spcoa_jax.concepts.likelihood.log_p_O_given_x`), which bounds what one
+name can take from any particle. Both change only the likelihood that line 7 of Algorithm 2
+multiplies in; ``conditional=False, epsilon=0`` is the paper's eq. 23 as printed.
+
 Beyond Algorithm 2, :func:`concept_proposal` (the proposal hook) also puts a fraction of the
 particles where the name says the robot is, drawn from p(x | O_t, Θ) with a uniform heading
 (sensor-resetting localization). Reweighting alone cannot recover from a uniform start: the
@@ -66,12 +83,41 @@ def utterances(steps: int, heard_steps, sentences, vocab, word_weights=None) -> 
     return Utterances(jnp.asarray(heard), jnp.asarray(O))
 
 
-def concept_log_likelihood(theta: Theta, data_t: Utterances, x):
-    """The MCL hook (pass as ``extra`` with ``extra_params=theta``): log p(O_t | x_t, Θ) of eq. 23
-    at steps with speech, 0 elsewhere. A ``lax.cond``, so silent steps cost nothing (under
-    ``vmap`` only while ``heard`` is not batched: a batched predicate turns it into a select)."""
-    return jax.lax.cond(data_t.heard, lambda: log_p_O_given_x(theta, data_t.O, x[:, :2]),
-                        lambda: jnp.zeros(x.shape[0], jnp.float32))
+SPEECH_EPSILON = 0.1
+"""Default ε: the probability that a heard name is misrecognized and says nothing of the place.
+At 0.1 a name takes at most log(1 + 9 · max_l p(O_t | W_l) / p(O_t | Θ)) nats from any particle.
+Chosen between 0 and 0.1 on the 10 trials of ``configs/sigverse_v2.toml`` with their saved Θ
+(global start): 0 left 1 lattice, 1 nbest1 and 2 bos runs on a wrong place, 0.1 one nbest1 run
+(2.3 m) and the bos run of the trial where plain MCL also fails (mean error lattice / nbest1 / bos
+0.95 / 0.52 / 1.21 m with 0, 0.45 / 0.69 / 0.87 m with 0.1, plain 1.01 m)."""
+
+
+class SpeechEvidence(NamedTuple):
+    """The hook's parameters: Θ; ε [] the probability that a heard utterance carries no place
+    information (misrecognized, :func:`~spcoa_jax.concepts.likelihood.log_p_O_given_x`);
+    conditional [] bool: p(O_t | x, Θ) proper instead of eq. 23's p(O_t, x | Θ)."""
+
+    theta: Theta
+    epsilon: jnp.ndarray
+    conditional: jnp.ndarray
+
+
+def speech_evidence(theta: Theta, epsilon: float = SPEECH_EPSILON,
+                    conditional: bool = True) -> SpeechEvidence:
+    """The hook's parameters from Θ and the two options (defaults: the conditional, ε = 0.1)."""
+    return SpeechEvidence(theta, jnp.float32(epsilon), jnp.bool_(conditional))
+
+
+def concept_log_likelihood(params: SpeechEvidence, data_t: Utterances, x):
+    """The MCL hook (pass as ``extra`` with ``extra_params=speech_evidence(theta, ...)``):
+    log p(O_t | x_t, Θ) (eq. 23, conditional or joint, robust with ε) at steps with speech, 0
+    elsewhere. A ``lax.cond``, so silent steps cost nothing (under ``vmap`` only while ``heard``
+    is not batched: a batched predicate turns it into a select)."""
+    return jax.lax.cond(
+        data_t.heard,
+        lambda: log_p_O_given_x(params.theta, data_t.O, x[:, :2], params.conditional,
+                                params.epsilon),
+        lambda: jnp.zeros(x.shape[0], jnp.float32))
 
 
 class ConceptProposal(NamedTuple):
