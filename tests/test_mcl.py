@@ -371,3 +371,35 @@ def test_concept_proposal_replaces_particles_only_where_the_cloud_disagrees(stre
     np.testing.assert_array_equal(np.asarray(hooked.mean[:5]), np.asarray(plain.mean[:5]))
     err = np.asarray(localization_error(hooked.mean, stream.x_true))
     assert err.max() < 0.1
+
+
+def test_a_shared_gate_gives_each_run_its_own_speech_terms(stream):
+    """Runs vmapped with schedules of their own: with the union as the shared ``gate`` the
+    hooks stay a branch, and each run still gets its own term (the name where it hears one,
+    nothing where it does not), as the batched ``heard`` alone gives it."""
+    from spcoa_jax.localize.concept_mcl import (ConceptProposal, Utterances, concept_log_likelihood,
+                                                concept_proposal, speech_evidence)
+
+    theta, _ = _named_places(stream, [10, 40])
+    s = jnp.linspace(0.0, 1.0, 6)[:, None]  # from the first place to the second
+    x = (1 - s) * stream.x_true[None, 10] + s * stream.x_true[None, 40]
+    O = jnp.asarray([[1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
+    heard = jnp.asarray([True, False, True])
+    params = speech_evidence(theta)
+
+    def both(heard_r, O_r, gate):
+        data = Utterances(heard_r, O_r, gate)
+        fresh, rate = concept_proposal(ConceptProposal(theta, jnp.float32(0.5)), data,
+                                       jax.random.key(3), x, jnp.full(6, -np.log(6.0)))
+        return concept_log_likelihood(params, data, x), fresh, rate
+
+    gated = jax.vmap(both, in_axes=(0, 0, None))(heard, O, jnp.bool_(True))
+    selected = jax.vmap(lambda h, o: both(h, o, None))(heard, O)
+    for a, b in zip(gated, selected):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6)
+    loglik, fresh, rate = (np.asarray(a) for a in gated)
+    assert np.all(loglik[1] == 0.0) and rate[1] == 0.0
+    np.testing.assert_array_equal(fresh[1], np.asarray(x))
+    assert np.ptp(loglik[0]) > 0.1 and rate[0] > 0.0
+    silent = jax.vmap(both, in_axes=(0, 0, None))(jnp.zeros(3, bool), O, jnp.bool_(False))
+    assert np.all(np.asarray(silent[0]) == 0.0) and np.all(np.asarray(silent[2]) == 0.0)

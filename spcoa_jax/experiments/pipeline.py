@@ -271,8 +271,8 @@ def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_par
     return upto(step - 1), upto(step)
 
 
-def _aided(key, problem: Problem, theta, O, heard, **static):
-    return localize(key, problem, theta, Utterances(heard, O), **static)
+def _aided(key, problem: Problem, theta, O, heard, gate=None, **static):
+    return localize(key, problem, theta, Utterances(heard, O, gate), **static)
 
 
 def localization_batch(config: Config, runs: list[Run]):
@@ -282,7 +282,9 @@ def localization_batch(config: Config, runs: list[Run]):
     Plain runs carry no hook. The concept-aided runs of a batch usually hear their names at the
     same steps (one test route); the schedule is then passed once, unbatched, so the concept
     term stays a ``lax.cond`` under ``vmap`` and costs nothing at the silent steps (batched, the
-    cond would become a select that evaluates eq. 23 for every particle at every step)."""
+    cond would become a select that evaluates eq. 23 for every particle at every step). Runs on
+    routes of their own (the built-in worlds' trials) share the union of their schedules as the
+    hooks' gate (:class:`~spcoa_jax.localize.concept_mcl.Utterances`) instead."""
     from spcoa_jax.localize.problem import stack
 
     batch = arrays_only(stack([r.problem for r in runs]))
@@ -308,7 +310,8 @@ def localization_batch(config: Config, runs: list[Run]):
     if (heard == heard[:1]).all():
         err[aided] = run_rows(_aided, *rows(aided), thetas, O, shared=(heard[0],), **static)[0]
     else:
-        err[aided] = run_rows(_aided, *rows(aided), thetas, O, heard, **static)[0]
+        err[aided] = run_rows(_aided, *rows(aided), thetas, O, heard,
+                              shared=(heard.any(axis=0),), **static)[0]
     first = np.array([int(runs[k].problem.teach_steps[0]) for k in aided])
     window = min(steps, -(-int(first.max() + 1) // 256) * 256)
     k_cut, cut = rows(aided)

@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--particles", type=int, default=1000, help="M (default 1000, as in the paper)")
     parser.add_argument("--seeds", type=int, default=1, help="independent trials (default 1)")
     parser.add_argument("--lag", type=int, default=100, help="fixed-lag smoother lag (default 100)")
+    parser.add_argument("--short-readings", action="store_true",
+                        help="with --data: weight scans by the likelihood field with short "
+                             "readings (ray-cast table, no beam skipping) instead of the default")
     parser.add_argument("--resampler", default="systematic",
                         choices=["systematic", "stratified", "multinomial", "residual"])
     parser.add_argument("--concepts", help="a folder saved by 'spcoa learn --out': localize with "
@@ -155,6 +158,8 @@ def main(args: argparse.Namespace) -> int:
                        inject=args.inject)
     if not 0.0 <= args.speech_epsilon < 1.0:
         raise SpcoaError(f"--speech-epsilon must be in [0, 1), got {args.speech_epsilon}")
+    if args.short_readings and not args.data:
+        raise SpcoaError("--short-readings needs --data (the built-in worlds use the plain field)")
     run = jax.vmap(partial(localize, num_particles=args.particles, config=config,
                            global_start=args.global_start,
                            concept_proposal=args.concept_proposal,
@@ -172,7 +177,7 @@ def main(args: argparse.Namespace) -> int:
     elif args.world:
         problems = [world_problem(args.world, seed) for seed in range(args.seeds)]
     else:  # one recorded stream: the trials differ only in their keys
-        problems = [data_problem(args.data)] * args.seeds
+        problems = [data_problem(args.data, short_readings=args.short_readings)] * args.seeds
     batch = stack(problems)
     spoken = None
     if theta is not None:

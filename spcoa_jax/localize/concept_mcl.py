@@ -45,10 +45,27 @@ from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
 
 class Utterances(NamedTuple):
-    """Per-step data of the hook: heard [T] bool, O [T, V] bag of words (zeros when silent)."""
+    """Per-step data of the hook: heard [T] bool, O [T, V] bag of words (zeros when silent).
+
+    ``gate [T]`` (optional) is a schedule shared by a vmapped batch of runs that hear at
+    different steps: a step any run hears at (heard implies gate). The hooks branch on it,
+    not on the batched ``heard``, so their ``lax.cond`` stays a branch under ``vmap`` and the
+    steps where no run hears cost nothing; ``heard`` then masks each run's own term.
+    """
 
     heard: jnp.ndarray
     O: jnp.ndarray
+    gate: jnp.ndarray | None = None
+
+
+def _when_heard(data_t: Utterances, heard_value, silent_value):
+    """``heard_value()`` at a step with speech, ``silent_value()`` elsewhere, as a ``lax.cond``
+    on the (unbatched) gate when there is one."""
+    if data_t.gate is None:
+        return jax.lax.cond(data_t.heard, heard_value, silent_value)
+    masked = lambda: jax.tree.map(lambda h, s: jnp.where(data_t.heard, h, s),
+                                  heard_value(), silent_value())
+    return jax.lax.cond(data_t.gate, masked, silent_value)
 
 
 def bag_of_words(sentence: str, vocab: tuple[str, ...]) -> np.ndarray:
@@ -111,10 +128,11 @@ def speech_evidence(theta: Theta, epsilon: float = SPEECH_EPSILON,
 def concept_log_likelihood(params: SpeechEvidence, data_t: Utterances, x):
     """The MCL hook (pass as ``extra`` with ``extra_params=speech_evidence(theta, ...)``):
     log p(O_t | x_t, Θ) (eq. 23, conditional or joint, robust with ε) at steps with speech, 0
-    elsewhere. A ``lax.cond``, so silent steps cost nothing (under ``vmap`` only while ``heard``
-    is not batched: a batched predicate turns it into a select)."""
-    return jax.lax.cond(
-        data_t.heard,
+    elsewhere. A ``lax.cond``, so silent steps cost nothing (under ``vmap`` only while its
+    predicate, ``heard`` or the shared ``gate``, is not batched: a batched one turns it into a
+    select)."""
+    return _when_heard(
+        data_t,
         lambda: log_p_O_given_x(params.theta, data_t.O, x[:, :2], params.conditional,
                                 params.epsilon),
         lambda: jnp.zeros(x.shape[0], jnp.float32))
@@ -152,4 +170,4 @@ def concept_proposal(params: ConceptProposal, data_t: Utterances, key, x, log_w)
         return jnp.concatenate([xy, yaw], axis=1), rate
 
     # silent steps replace nothing (a cond, as in concept_log_likelihood)
-    return jax.lax.cond(data_t.heard, fresh, lambda: (x, jnp.zeros((), x.dtype)))
+    return _when_heard(data_t, fresh, lambda: (x, jnp.zeros((), x.dtype)))
