@@ -18,10 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# three trials of one batch each: after the first trial's lines, the kill test's SIGINT has two
+# more trials' work to land in, even on a loaded machine (with two, the run could finish first)
+TRIALS = 3
 TINY = """
 [experiment]
 name = "tiny"
-trials = 2
+trials = {trials}
 batch = 1
 [world]
 source = "dataset"
@@ -72,7 +75,7 @@ def _numbers(out: Path) -> dict:
 def tiny(tmp_path_factory, sigverse_path):
     tmp = tmp_path_factory.mktemp("run")
     config = tmp / "tiny.toml"
-    config.write_text(TINY.format(data=sigverse_path))
+    config.write_text(TINY.format(data=sigverse_path, trials=TRIALS))
     out = tmp / "uninterrupted"
     done = subprocess.run(_command(config, out), env=_env(tmp), capture_output=True, text=True,
                           timeout=1800)
@@ -84,8 +87,8 @@ def test_result_folder_contract(tiny):
     tmp, config, out, printed = tiny
     numbers = _numbers(out)
     conds = ["bos/spcoa", "bos/dpm", "mcl_baseline"]
-    assert set(numbers) == {(t, c) for t in range(2) for c in conds}
-    for t in range(2):
+    assert set(numbers) == {(t, c) for t in range(TRIALS) for c in conds}
+    for t in range(TRIALS):
         spcoa, dpm, base = numbers[t, "bos/spcoa"], numbers[t, "bos/dpm"], numbers[t, "mcl_baseline"]
         assert set(spcoa) == {"trial", "condition", "ARI_C", "ARI_i", "PAR_sentence", "PAR_name",
                               "loc_error_m", "EAR"}
@@ -101,9 +104,9 @@ def test_result_folder_contract(tiny):
     summary = json.loads((out / "summary.json").read_text())
     assert printed["summary"] == summary
     assert set(summary) == set(conds)
-    ari = [numbers[t, "bos/spcoa"]["ARI_C"] for t in range(2)]
+    ari = [numbers[t, "bos/spcoa"]["ARI_C"] for t in range(TRIALS)]
     assert summary["bos/spcoa"]["ARI_C"] == pytest.approx(
-        {"mean": np.mean(ari), "std": np.std(ari), "n": 2})
+        {"mean": np.mean(ari), "std": np.std(ari), "n": TRIALS})
     assert "| bos/spcoa |" in (out / "summary.md").read_text()
     resolved = json.loads((out / "config.json").read_text())
     assert resolved["gibbs"]["chains"] == 4 and resolved["speech"]["methods"] == ["bos"]
