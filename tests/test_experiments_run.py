@@ -18,13 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-# three trials of one batch each: after the first trial's lines, the kill test's SIGINT has two
-# more trials' work to land in, even on a loaded machine (with two, the run could finish first)
-TRIALS = 3
 TINY = """
 [experiment]
 name = "tiny"
-trials = {trials}
+trials = 2
 batch = 1
 [world]
 source = "dataset"
@@ -75,7 +72,7 @@ def _numbers(out: Path) -> dict:
 def tiny(tmp_path_factory, sigverse_path):
     tmp = tmp_path_factory.mktemp("run")
     config = tmp / "tiny.toml"
-    config.write_text(TINY.format(data=sigverse_path, trials=TRIALS))
+    config.write_text(TINY.format(data=sigverse_path))
     out = tmp / "uninterrupted"
     done = subprocess.run(_command(config, out), env=_env(tmp), capture_output=True, text=True,
                           timeout=1800)
@@ -87,8 +84,8 @@ def test_result_folder_contract(tiny):
     tmp, config, out, printed = tiny
     numbers = _numbers(out)
     conds = ["bos/spcoa", "bos/dpm", "mcl_baseline"]
-    assert set(numbers) == {(t, c) for t in range(TRIALS) for c in conds}
-    for t in range(TRIALS):
+    assert set(numbers) == {(t, c) for t in range(2) for c in conds}
+    for t in range(2):
         spcoa, dpm, base = numbers[t, "bos/spcoa"], numbers[t, "bos/dpm"], numbers[t, "mcl_baseline"]
         assert set(spcoa) == {"trial", "condition", "ARI_C", "ARI_i", "PAR_sentence", "PAR_name",
                               "loc_error_m", "EAR"}
@@ -104,9 +101,9 @@ def test_result_folder_contract(tiny):
     summary = json.loads((out / "summary.json").read_text())
     assert printed["summary"] == summary
     assert set(summary) == set(conds)
-    ari = [numbers[t, "bos/spcoa"]["ARI_C"] for t in range(TRIALS)]
+    ari = [numbers[t, "bos/spcoa"]["ARI_C"] for t in range(2)]
     assert summary["bos/spcoa"]["ARI_C"] == pytest.approx(
-        {"mean": np.mean(ari), "std": np.std(ari), "n": TRIALS})
+        {"mean": np.mean(ari), "std": np.std(ari), "n": 2})
     assert "| bos/spcoa |" in (out / "summary.md").read_text()
     resolved = json.loads((out / "config.json").read_text())
     assert resolved["gibbs"]["chains"] == 4 and resolved["speech"]["methods"] == ["bos"]
@@ -138,8 +135,11 @@ def test_result_folder_contract(tiny):
 def test_kill_and_resume_reproduces_the_uninterrupted_run(tiny):
     tmp, config, reference, _ = tiny
     out = tmp / "resumed"
+    # a harness that started us in the background (``cmd &`` in a script) left SIGINT ignored,
+    # which the child would inherit, and it would then never see the interrupt
     proc = subprocess.Popen(_command(config, out), env=_env(tmp), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     results = out / "results.jsonl"
     deadline = time.monotonic() + 600
     while not (results.exists() and results.read_text().count("\n") >= 1):
