@@ -14,7 +14,8 @@ from scipy import stats
 
 from spcoa_jax.concepts.fit import fit
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.concepts.hyper import Hyper, counts, log_joint_collapsed, niw_posterior
+from spcoa_jax.concepts.hyper import (ABSENT_LOG_W, Hyper, counts, log_joint_collapsed,
+                                      niw_posterior, sample_theta)
 
 TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
              V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0)
@@ -80,6 +81,29 @@ def test_niw_posterior_matches_closed_form():
         np.testing.assert_allclose(m_n[k], (h.kappa0 * m0 + n * xbar) / (h.kappa0 + n), rtol=1e-5)
         V = V0 + S + h.kappa0 * n / (h.kappa0 + n) * np.outer(xbar - m0, xbar - m0)
         np.testing.assert_allclose(V_n[k], V, rtol=1e-4, atol=1e-6)
+
+
+def test_padding_words_are_outside_the_model():
+    # fit() pads O to a vocabulary bucket; masked out, the padding changes neither the
+    # collapsed joint nor the W draws' distribution over the real words
+    pad = jnp.pad(O, ((0, 0), (0, 5)))
+    mask = jnp.arange(8) < 3
+    C, i = jnp.array([0, 0, 1, 1]), jnp.array([0, 1, 1, 1])
+    np.testing.assert_allclose(log_joint_collapsed(X, pad, C, i, TINY, mask),
+                               log_joint_collapsed(X, O, C, i, TINY), rtol=1e-6)
+    assert not np.isclose(log_joint_collapsed(X, pad, C, i, TINY),
+                          log_joint_collapsed(X, O, C, i, TINY))
+    n = 4000
+    draw = jax.jit(jax.vmap(lambda k: sample_theta(k, counts(X, pad, C, i, 2, 2), TINY, mask)[0]))
+    log_W = np.asarray(draw(jax.random.split(jax.random.key(7), n)).log_W, np.float64)
+    assert (log_W[:, :, 3:] == np.float32(ABSENT_LOG_W)).all()
+    W = np.exp(log_W[:, :, :3])
+    np.testing.assert_allclose(W.sum(-1), 1.0, rtol=1e-5)
+    # W_l ~ Dir(β0 + n_l) over the 3 words: its mean and a 5-sigma band of the sample mean
+    a = TINY.beta0 + np.asarray(counts(X, O, C, i, 2, 2).n_lv, np.float64)
+    mean = a / a.sum(-1, keepdims=True)
+    sd = np.sqrt(mean * (1 - mean) / (a.sum(-1, keepdims=True) + 1))
+    assert (np.abs(W.mean(0) - mean) < 5 * sd / np.sqrt(n)).all()
 
 
 def _no_nan(r):

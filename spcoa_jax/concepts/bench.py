@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> dict:
     keys = chain_keys(jax.random.key(1), args.chains)
 
     def run_once():
-        jax.block_until_ready(_fit_chains(keys, x, O, hyper, args.iterations, 0,
+        jax.block_until_ready(_fit_chains(keys, x, O, None, hyper, args.iterations, 0,
                                           args.resample_x))
 
     t0 = time.perf_counter()

@@ -51,20 +51,27 @@ CHAIN_CHUNK = 256
 same numbers on any number of devices."""
 
 
-def _chain(key, x, O, *, hyper: Hyper, iterations: int, anneal: int, resample_x: bool,
-           x_sd: float):
+def vocabulary_bucket(V: int) -> int:
+    """The padded vocabulary size the chains run with: a power of two, at least 256. A chain
+    compiles in tens of seconds (CPU) and every (trial, segmentation) discovers a different
+    number of words; with these buckets a sweep compiles once or twice."""
+    return max(256, 1 << max(V - 1, 0).bit_length())
+
+
+def _chain(key, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
+           resample_x: bool, x_sd: float):
     """One chain's final state and its three selection scores."""
-    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd)
-    lj = log_joint_collapsed(s.x, O, s.C, s.i, hyper)
+    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask)
+    lj = log_joint_collapsed(s.x, O, s.C, s.i, hyper, word_mask)
     if resample_x:
         lj = lj + log_position_prior(s.x, x, x_sd)
     return s, lj, log_likelihood(s.theta, s.x, O), word_concept_mutual_information(O, s.C, hyper.L)
 
 
-def _fit_chains(keys, x, O, hyper: Hyper, iterations: int, anneal: int,
+def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: int,
                 resample_x: bool = False, x_sd: float = 0.1):
     """:func:`_chain` for every key, spread over the devices."""
-    return run_rows(_chain, keys, chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O),
+    return run_rows(_chain, keys, chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
                     hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
                     x_sd=x_sd)
 
@@ -89,6 +96,11 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     positions known up to a localization error of ``x_sd`` metres (see
     :func:`~spcoa_jax.concepts.gibbs.resample_positions`); the chains are then scored with
     that prior included. The paper omits the step; off by default.
+
+    The chains see O padded with never-heard words to :func:`vocabulary_bucket` columns (one
+    compiled sweep for many vocabulary sizes); the padding is outside the vocabulary (no prior
+    mass in W, no term in the scores), so the model is that of the V discovered words, and
+    the result's log W and word weights are cut back to them.
     """
     if select not in SELECTIONS:
         raise SpcoaError(f"unknown chain selection {select!r}; expected one of {SELECTIONS}",
@@ -103,16 +115,20 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if x.ndim != 2 or O.ndim != 2 or x.shape[0] != O.shape[0] or x.shape[0] == 0:
         raise SpcoaError(f"expected x [N, D] and O [N, V] with the same N >= 1, got "
                          f"{x.shape} and {O.shape}", key="x/O")
+    V = O.shape[1]
+    O = jnp.pad(O, ((0, 0), (0, vocabulary_bucket(V) - V)))
+    in_vocabulary = jnp.arange(O.shape[1]) < V
     weights = jnp.ones(O.shape[1], jnp.float32)
     if words == "mi":
         key, k_positions = jax.random.split(key)
-        place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), hyper,
-                            iterations, anneal, resample_x, x_sd)
+        place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), in_vocabulary,
+                            hyper, iterations, anneal, resample_x, x_sd)
         weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
-    state, lj, ll, mi = _fit_chains(chain_keys(key, chains), x, O * weights, hyper, iterations,
-                                    anneal, resample_x, x_sd)
+    state, lj, ll, mi = _fit_chains(chain_keys(key, chains), x, O * weights, in_vocabulary, hyper,
+                                    iterations, anneal, resample_x, x_sd)
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
-    return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights)
+    state = state._replace(theta=state.theta._replace(log_W=state.theta.log_W[..., :V]))
+    return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights[:V])
 
 
 def selected_state(result: FitResult) -> GibbsState:

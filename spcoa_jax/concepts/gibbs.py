@@ -38,9 +38,9 @@ def log_gaussian_precision(mu, M, x):
     return -0.5 * maha + log_det[None, :] - 0.5 * D * jnp.log(2.0 * jnp.pi)
 
 
-def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power):
+def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask):
     c = counts(x, O, C, i, hyper.L, hyper.K)
-    return sample_theta(key, c._replace(n_lv=word_power * c.n_lv), hyper)
+    return sample_theta(key, c._replace(n_lv=word_power * c.n_lv), hyper, word_mask)
 
 
 def resample_positions(key, x_hat, i, mu, M, x_sd: float):
@@ -54,18 +54,19 @@ def resample_positions(key, x_hat, i, mu, M, x_sd: float):
     return gaussian_information(key, P_i + jnp.eye(D) / x_sd ** 2, h)
 
 
-def init_state(key, x, O, hyper: Hyper) -> GibbsState:
-    """A random start: C_t, i_t uniform over L and K, then Θ drawn from its conditional."""
+def init_state(key, x, O, hyper: Hyper, word_mask=None) -> GibbsState:
+    """A random start: C_t, i_t uniform over L and K, then Θ drawn from its conditional
+    (``word_mask [V]``: the vocabulary, when O's columns are padded)."""
     k_C, k_i, k_theta = jax.random.split(key, 3)
     N = x.shape[0]
     C = jax.random.randint(k_C, (N,), 0, hyper.L, dtype=jnp.int32)
     i = jax.random.randint(k_i, (N,), 0, hyper.K, dtype=jnp.int32)
-    theta, M = _theta_given_indices(k_theta, x, O, C, i, hyper, 1.0)
+    theta, M = _theta_given_indices(k_theta, x, O, C, i, hyper, 1.0, word_mask)
     return GibbsState(C, i, theta, x, M)
 
 
 def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x: bool = False,
-          x_sd: float = 0.1) -> GibbsState:
+          x_sd: float = 0.1, word_mask=None) -> GibbsState:
     """One sweep in the paper's order; ``word_power`` < 1 tempers the words' likelihood
     (used only while annealing; 1 is the paper's sampler). With ``resample_x`` the positions
     are redrawn last (eq. 21, see :func:`resample_positions`) around the teaching positions x."""
@@ -76,23 +77,23 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
                     + theta.log_phi[state.C])
     # eq. 13: C_t ∝ Mult(O_t | W_l) φ_{l, i_t} π_l
     C = categorical(k_C, word_power * (O @ theta.log_W.T) + theta.log_phi[:, i].T + theta.log_pi)
-    theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power)
+    theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power, word_mask)
     positions = (resample_positions(k_x, x, i, theta.mu, M, x_sd) if resample_x else state.x)
     return GibbsState(C, i, theta, positions, M)
 
 
 def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
-              resample_x: bool = False, x_sd: float = 0.1) -> GibbsState:
+              resample_x: bool = False, x_sd: float = 0.1, word_mask=None) -> GibbsState:
     """A random start followed by ``iterations`` sweeps; the first ``anneal`` of them raise the
     words' likelihood to a power rising linearly to 1, so the early sweeps organise the
     concepts around positions before the phrase words can lock them in."""
     k_init, k_run = jax.random.split(key)
-    state = init_state(k_init, x, O, hyper)
+    state = init_state(k_init, x, O, hyper, word_mask)
     power = jnp.minimum(1.0, (jnp.arange(iterations, dtype=jnp.float32) + 1.0) / max(anneal, 1))
 
     def _step(s, j):
         return sweep(jax.random.fold_in(k_run, j), s, x, O, hyper, power[j], resample_x,
-                     x_sd), None
+                     x_sd, word_mask), None
 
     state, _ = jax.lax.scan(_step, state, jnp.arange(iterations))
     return state

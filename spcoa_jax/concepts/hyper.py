@@ -31,6 +31,10 @@ class Hyper(NamedTuple):
     nu0: float = 2.0            # NIW degrees of freedom of Σ_k (eq. 7)
 
 
+ABSENT_LOG_W = -1e30
+"""log W of a padding word (not in the vocabulary): finite, so 0 · log W = 0 in O_t · log W_l."""
+
+
 class Theta(NamedTuple):
     """Θ of one chain; the discrete distributions are kept in log space (φ with α/K = 0.03
     routinely holds entries below float32's smallest normal)."""
@@ -83,11 +87,15 @@ def niw_posterior(c: Counts, hyper: Hyper):
     return m_n + c.centre, kappa_n, 0.5 * (V_n + jnp.swapaxes(V_n, -1, -2)), nu_n
 
 
-def _log_dirichlet_multinomial(n, a):
-    """log ∫ Π_j p_j^{n_j} Dir(p | a) dp along the last axis (a broadcasts against n)."""
+def _log_dirichlet_multinomial(n, a, mask=None):
+    """log ∫ Π_j p_j^{n_j} Dir(p | a) dp along the last axis (a broadcasts against n); with a
+    boolean ``mask`` (broadcasting likewise) the Dirichlet is over the masked-in entries only."""
     a = jnp.broadcast_to(a, n.shape)
-    return (gammaln(a.sum(-1)) - gammaln(a.sum(-1) + n.sum(-1))
-            + jnp.sum(gammaln(a + n) - gammaln(a), axis=-1))
+    terms = gammaln(a + n) - gammaln(a)
+    if mask is not None:
+        a = jnp.where(mask, a, 0.0)
+        terms = jnp.where(mask, terms, 0.0)
+    return (gammaln(a.sum(-1)) - gammaln(a.sum(-1) + n.sum(-1)) + jnp.sum(terms, axis=-1))
 
 
 def _log_niw_evidence(c: Counts, hyper: Hyper):
@@ -104,22 +112,24 @@ def _log_niw_evidence(c: Counts, hyper: Hyper):
     return jnp.sum(per_k)
 
 
-def log_joint_collapsed(x, O, C, i, hyper: Hyper):
+def log_joint_collapsed(x, O, C, i, hyper: Hyper, word_mask=None):
     """log p(x, O, C, i | h) with Θ integrated out: the score of a chain's state.
 
     π, φ_l, W_l are Dirichlet–multinomial and (μ_k, Σ_k) NIW–Gaussian; O's multinomial
-    coefficients are left out (they do not depend on C or i).
+    coefficients are left out (they do not depend on C or i). ``word_mask [V]`` marks the
+    vocabulary when O's columns are padded (see :func:`~spcoa_jax.concepts.fit.fit`).
     """
     c = counts(x, O, C, i, hyper.L, hyper.K)
     return (_log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L)
             + jnp.sum(_log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K))
-            + jnp.sum(_log_dirichlet_multinomial(c.n_lv, hyper.beta0))
+            + jnp.sum(_log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask))
             + _log_niw_evidence(c, hyper))
 
 
-def sample_theta(key, c: Counts, hyper: Hyper):
+def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None):
     """Θ ~ p(Θ | x, O, C, i): eqs. 15 (W), 17 (μ, Σ), 18 (π), 20 (φ) — exact draws of every
-    block, with zero counts a draw from the prior.
+    block, with zero counts a draw from the prior. With ``word_mask [V]``, W_l ~ Dir(β0 + n_l)
+    over the masked-in words only; the others get log W = ``ABSENT_LOG_W``.
 
     Returns (Θ, M) with M [K, D, D] the upper-triangular precision factors, Σ_k⁻¹ = M_k M_kᵀ,
     that eq. 12 of the next sweep evaluates the position densities with. Given C and i the
@@ -134,6 +144,8 @@ def sample_theta(key, c: Counts, hyper: Hyper):
                               (hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l])
     g = log_gamma(k_gamma, shapes)
     log_W = g[:L * V].reshape(L, V)
+    if word_mask is not None:
+        log_W = jnp.where(word_mask, log_W, -jnp.inf)
     log_phi = g[L * V:L * (V + K)].reshape(L, K)
     log_pi = g[L * (V + K):]
     M, M_inv = inverse_wishart_factors(k_iw, nu_n, V_n)
@@ -141,7 +153,10 @@ def sample_theta(key, c: Counts, hyper: Hyper):
     M_inv_T = jnp.swapaxes(M_inv, -1, -2)
     Sigma = tiny_matmul(M_inv_T, M_inv)
     mu = m_n + tiny_matvec(M_inv_T, normals(k_mu, (K, D))) / jnp.sqrt(kappa_n)[:, None]
-    theta = Theta(log_W=log_W - logsumexp(log_W, axis=-1, keepdims=True), mu=mu, Sigma=Sigma,
+    log_W = log_W - logsumexp(log_W, axis=-1, keepdims=True)
+    if word_mask is not None:
+        log_W = jnp.where(word_mask, log_W, ABSENT_LOG_W)
+    theta = Theta(log_W=log_W, mu=mu, Sigma=Sigma,
                   log_phi=log_phi - logsumexp(log_phi, axis=-1, keepdims=True),
                   log_pi=log_pi - logsumexp(log_pi))
     return theta, M

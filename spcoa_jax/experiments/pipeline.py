@@ -27,7 +27,7 @@ from kernels.contingency import ari
 from spcoa_jax.concepts.command import Teaching, place_name_par
 from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, fit, selected_state
-from spcoa_jax.concepts.hyper import Hyper, Theta
+from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
@@ -41,13 +41,6 @@ from spcoa_jax.rows import run_rows
 from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words
 
 
-VOCAB_BUCKET = 64
-"""The Gibbs sampler sees the vocabulary padded with never-heard words to a multiple of this:
-it compiles once per shape, and every (trial, method) discovers a different number of words.
-A padded word is like any unseen word (it holds only the prior β0); Θ is cut back to the
-discovered words after sampling."""
-PAD_LOG_W = -1e30
-"""log W of the padding words: finite, so 0 · log W = 0 for words never heard."""
 
 
 class TrialInput(NamedTuple):
@@ -185,8 +178,6 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
     k = jax.random.fold_in(jax.random.fold_in(key, FIT),
                            METHODS.index(method) * len(MODELS) + MODELS.index(model))
     O = np.asarray(heard.segmentation.O, np.float32)
-    V = O.shape[1]
-    O = np.pad(O, ((0, 0), (0, -V % VOCAB_BUCKET)))
     if model == "dpm":
         r = fit_dpm(k, O, hyper, chains=g.chains, iterations=g.iterations, select=g.select)
     else:
@@ -196,15 +187,13 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
     t = inp.teaching
     metrics = {"ARI_C": float(ari(s.C, jnp.asarray(t.labels), hyper.L, int(t.labels.max()) + 1)),
                "PAR_sentence": heard.par_sentence}
-    # The padding words hold only the prior β0: cut them off before anything reads W (the best
-    # word of a place must be a real word).
-    theta = s.theta._replace(log_W=s.theta.log_W[:, :V])
+    theta = s.theta
     if model == "spcoa":  # the DPM has no position distributions, hence no i_t and no names
         metrics["ARI_i"] = float(ari(s.i, jnp.asarray(t.places), hyper.K, int(t.places.max()) + 1))
         metrics["PAR_name"] = float(np.mean(place_name_par(theta, t._replace(x=np.asarray(x)),
                                                            heard.word_syllables)))
     return Learned(r, theta, np.asarray(s.C), np.asarray(s.i),
-                   np.asarray(r.word_weights)[:V], metrics,
+                   np.asarray(r.word_weights), metrics,
                    heard.seconds + time.perf_counter() - start)
 
 
@@ -215,7 +204,7 @@ def padded_theta(config: Config, theta: Theta, where: str) -> Theta:
         raise SpcoaError(f"{where} learned {V} words, more than mcl.max_vocab = "
                          f"{config.mcl.max_vocab}; raise it", key="mcl.max_vocab")
     log_W = jnp.pad(jnp.asarray(theta.log_W), ((0, 0), (0, config.mcl.max_vocab - V)),
-                    constant_values=PAD_LOG_W)
+                    constant_values=ABSENT_LOG_W)
     return jax.tree.map(jnp.asarray, theta._replace(log_W=log_W))
 
 
