@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=METHODS, default="lattice")
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--iterations", type=int, default=100)
+    p.add_argument("--type-moves", type=int, default=0,
+                   help="lattice/nbest1: type-based split/merge proposals after each sweep (0: none)")
+    p.add_argument("--seed-offset", type=int, default=0, help="first seed (tuning on seeds apart from reported ones)")
     p.add_argument("--noise", type=float, default=1.0, help="recognizer noise level (1 = Julius-like)")
     p.add_argument("--out", type=Path, help="folder for the segmentations (seed_S.txt)")
     p.add_argument("--json", action="store_true", help="print one JSON line")
@@ -72,11 +75,11 @@ def _stat(x):
 
 
 def main(args: argparse.Namespace) -> int:
-    per_seed: dict[str, list] = {"PAR_sentence": [], "PAR_name": [], "names_found": []}
+    per_seed: dict[str, list] = {"PAR_sentence": [], "PAR_name": [], "names_found": [], "words_per_utterance": []}
     n_names, root = None, jax.random.key(0)
-    for seed in range(args.seeds):
+    for seed in range(args.seed_offset, args.seed_offset + args.seeds):
         k_rec, k_seg = jax.random.split(jax.random.fold_in(root, seed))
-        if seed == 0 or args.world:
+        if seed == args.seed_offset or args.world:
             reference, names, lattices = _corpus(args, seed)
         if lattices is None:
             lats = recognize(k_rec, [[s for w in ws for s in w] for ws in reference], channel(args.noise)).lattices
@@ -84,7 +87,9 @@ def main(args: argparse.Namespace) -> int:
             if reference is not None and len(reference) != len(lattices):
                 raise SpcoaError(f"{len(reference)} transcripts for {len(lattices)} lattices", path=args.reference)
             lats = lattices
-        seg = segment(k_seg, lats, method=args.method, iterations=args.iterations)
+        options = {"type_moves": args.type_moves} if args.method != "bos" else {}
+        seg = segment(k_seg, lats, method=args.method, iterations=args.iterations, **options)
+        per_seed["words_per_utterance"].append(float(np.mean([len(ws) for ws in seg.words])))
         if reference is not None:
             per_seed["PAR_sentence"].append(float(par_batch(reference, seg.words).mean()))
         if names:
@@ -96,7 +101,8 @@ def main(args: argparse.Namespace) -> int:
             args.out.mkdir(parents=True, exist_ok=True)
             text = "".join(" ".join(syllables_to_romaji(w) for w in ws) + "\n" for ws in seg.words)
             write_text_atomic(args.out / f"seed_{seed}.txt", text)
-    result = {"method": args.method, "seeds": args.seeds, "iterations": args.iterations}
+    result = {"method": args.method, "seeds": args.seeds, "seed_offset": args.seed_offset,
+              "iterations": args.iterations, "type_moves": args.type_moves}
     result.update({k: _stat(v) for k, v in per_seed.items() if v})
     if n_names is not None:
         result["names"] = n_names

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from spcoa_jax.speech.pitman_yor import Restaurants
+from spcoa_jax.speech.pitman_yor import Restaurants, undo
 from spcoa_jax.speech.syllables import S
 
 EOW = S
@@ -53,6 +53,7 @@ class WordModel:
         self._uniform = 1.0 / (S + 1)
         self._version = 0  # bumped whenever the spelling model (hence p0) changes
         self._known = (-1, np.zeros(1, np.int64), np.zeros(1))  # (version, sorted types, their log p0)
+        self._journal: list = []
 
     def log_cells(self, h: np.ndarray, s: np.ndarray) -> np.ndarray:
         """[Z + 1] log p(s | h) of spelling-model cells (context ``h``, syllable ``s``), then a 0
@@ -93,13 +94,18 @@ class WordModel:
         p1 = self.word1.predictive1(0, w, math.exp(self.log_p0(w)))
         return math.log(self.word2.predictive1(v, w, p1))
 
-    def add(self, rng, words) -> None:
-        """Seat an utterance: the bigrams BOS w1, w1 w2, …, wn EOS."""
+    def add(self, rng, words) -> float:
+        """Seat an utterance: the bigrams BOS w1, w1 w2, …, wn EOS. Returns the sum of their log
+        predictive probabilities, each at the seating just before it (sequential)."""
+        log_p = 0.0
         for v, w in zip([self.W, *words], [*words, self.W]):
             p0 = math.exp(self.log_p0(w))
-            if self.word2.add(rng, v, w, self.word1.predictive1(0, w, p0)):
+            p1 = self.word1.predictive1(0, w, p0)
+            log_p += math.log(self.word2.predictive1(v, w, p1))
+            if self.word2.add(rng, v, w, p1):
                 if self.word1.add(rng, 0, w, p0) and w != self.W:
                     self._spell(rng, w)
+        return log_p
 
     def _spelling(self, w: int) -> tuple[tuple[int, int], ...]:
         """The (context, syllable) bigrams of word type ``w``'s spelling (cached)."""
@@ -117,17 +123,43 @@ class WordModel:
             if self.bigram.add(rng, h, s, p1):
                 u.add(rng, 0, s, self._uniform)
 
-    def remove(self, rng, words) -> None:
-        """Unseat an utterance seated by ``add``."""
-        for v, w in zip([self.W, *words], [*words, self.W]):
+    def remove(self, rng, words, score: bool = False) -> float:
+        """Unseat an utterance seated by ``add``, last bigram first. With ``score``, returns what
+        ``add`` would have returned for the seating it leaves: the log predictive of each bigram
+        at the seating right after its removal (else 0)."""
+        log_p = 0.0
+        for v, w in reversed(list(zip([self.W, *words], [*words, self.W]))):
             if self.word2.remove(rng, v, w) and self.word1.remove(rng, 0, w) and w != self.W:
                 self._version += 1
                 for h, s in self._spelling(w):
                     if self.bigram.remove(rng, h, s):
                         self.unigram.remove(rng, 0, s)
+            if score:
+                log_p += self.log_prob(v, w)
+        return log_p
+
+    def begin(self) -> None:
+        """Record every seating change from now on, for ``undo``."""
+        self._journal = []
+        for r in self._levels():
+            r.journal = self._journal
+
+    def undo(self) -> None:
+        """Back to the exact seating at ``begin``; stop recording."""
+        undo(self._journal)
+        self.commit()
+        self._version += 1
+
+    def commit(self) -> None:
+        """Keep the changes since ``begin``; stop recording."""
+        for r in self._levels():
+            r.journal = None
+
+    def _levels(self):
+        return (self.word2, self.word1, self.bigram, self.unigram)
 
     def resample(self, rng) -> None:
         """Resample every level's discount and strength."""
         self._version += 1
-        for r in (self.word2, self.word1, self.bigram, self.unigram):
+        for r in self._levels():
             r.resample(rng)

@@ -38,6 +38,7 @@ class Restaurants:
         self.slot_w = np.zeros(0, np.int64)
         self.slot_c = np.zeros(0, np.int64)  # 0 marks a free slot
         self.slot_t = np.zeros(0, np.int64)
+        self.journal: list | None = None  # while a list, every seating change is appended (``undo``)
 
     def predictive(self, h, w, base):
         """p(w | h) (arrays or scalars; ``base``: the parent's p(w)), eq. of Teh 2006. Dense only."""
@@ -77,35 +78,48 @@ class Restaurants:
 
     def add(self, rng, h: int, w: int, base_w: float) -> bool:
         """Seat a customer for dish ``w``; True when it opened a table (the parent gets one too)."""
-        sizes = self.tables.setdefault(h, {}).setdefault(w, [])
+        sizes = self.tables.get(h, {}).get(w, ())
         k = _draw(rng, [n - self.d for n in sizes], (self.theta + self.d * self.t_total[h]) * base_w) if sizes else 0
+        return self._seat(h, w, k, k == len(sizes))
+
+    def remove(self, rng, h: int, w: int) -> bool:
+        """Unseat a customer of dish ``w`` (a table chosen by size); True when its table closed."""
+        sizes = self.tables[h][w]
+        return self._unseat(h, w, _draw(rng, sizes, 0.0) if len(sizes) > 1 else 0)
+
+    def _seat(self, h: int, w: int, k: int, new: bool) -> bool:
+        """A customer at table ``k`` of dish ``w``, or at a new table inserted at ``k``."""
+        sizes = self.tables.setdefault(h, {}).setdefault(w, [])
         slot = self._slot_of(h, w)
         self.slot_c[slot] += 1
         self.c_total[h] += 1
         if self.c is not None:
             self.c[h, w] += 1
-        if k < len(sizes):
+        if self.journal is not None:
+            self.journal.append((self, True, h, w, k, new))
+        if not new:
             sizes[k] += 1
             return False
-        sizes.append(1)
+        sizes.insert(k, 1)
         self.slot_t[slot] += 1
         self.t_total[h] += 1
         if self.t is not None:
             self.t[h, w] += 1
         return True
 
-    def remove(self, rng, h: int, w: int) -> bool:
-        """Unseat a customer of dish ``w`` (a table chosen by size); True when its table closed."""
+    def _unseat(self, h: int, w: int, k: int) -> bool:
         dishes = self.tables[h]
         sizes = dishes[w]
-        k = _draw(rng, sizes, 0.0) if len(sizes) > 1 else 0
         sizes[k] -= 1
         slot = self._slot[h, w]
         self.slot_c[slot] -= 1
         self.c_total[h] -= 1
         if self.c is not None:
             self.c[h, w] -= 1
-        if sizes[k]:
+        closed = not sizes[k]
+        if self.journal is not None:
+            self.journal.append((self, False, h, w, k, closed))
+        if not closed:
             return False
         sizes.pop(k)
         self.slot_t[slot] -= 1
@@ -168,6 +182,19 @@ class Restaurants:
         assert np.allclose(own, want)
         if c is not None:
             assert (c == self.c).all() and (t == self.t).all()
+
+
+def undo(journal: list) -> None:
+    """Revert the seating changes of ``journal`` (restaurants' entries, in order), newest first:
+    the exact earlier seating, table order included, comes back."""
+    for r, seated, h, w, k, flag in reversed(journal):
+        journal_of_r, r.journal = r.journal, None
+        if seated:
+            r._unseat(h, w, k)
+        else:
+            r._seat(h, w, k, flag)
+        r.journal = journal_of_r
+    journal.clear()
 
 
 def _draw(rng, weights: list, extra: float) -> int:

@@ -32,6 +32,7 @@ from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.lattice import Lattice, best_path, chain
 from spcoa_jax.speech.npylm import EOS_BASE, PAD_CELL, WordModel, spelling_pairs
 from spcoa_jax.speech.syllables import S, syllables_to_romaji
+from spcoa_jax.speech.type_moves import TypeMoves
 
 METHODS = ("lattice", "nbest1", "bos")
 _NATS_PER_SYLLABLE = 3.0  # potential that keeps the forward sums near 1 (any value is exact)
@@ -64,10 +65,12 @@ class Candidates(NamedTuple):
     type_offsets: np.ndarray  # [Q + 2] words of local type q are by_type[type_offsets[q]:…[q+1]]
     end_code: np.ndarray  # [P] sorted end * (Q + 1) + inverse of the real words
     end_order: np.ndarray  # [P] the word of each ``end_code``
+    arcs: np.ndarray      # [P, max_word] each word's arcs (indices into the lattice), -1 padded
 
 
 def _enumerate(lat: Lattice, max_word: int, beam: float):
-    """All paths of 1..max_word arcs: (start, end, ac, syllables [P, max_word] -1 padded)."""
+    """All paths of 1..max_word arcs: (start, end, ac, syllables [P, max_word] -1 padded,
+    arcs [P, max_word] -1 padded: the arcs' indices in ``lat``)."""
     order = np.argsort(lat.src, kind="stable")
     src, dst, lab, sc = lat.src[order], lat.dst[order], lat.label[order], lat.score[order].astype(float)
     outdeg = np.bincount(src, minlength=lat.n_nodes)
@@ -75,7 +78,9 @@ def _enumerate(lat: Lattice, max_word: int, beam: float):
     start, end, ac = src.copy(), dst.copy(), sc.copy()
     syl = np.full((src.size, max_word), -1, np.int64)
     syl[:, 0] = lab
-    levels = [(start, end, ac, syl)]
+    arcs = np.full((src.size, max_word), -1, np.int64)
+    arcs[:, 0] = order
+    levels = [(start, end, ac, syl, arcs)]
     for k in range(1, max_word):
         n = outdeg[end]
         if n.sum() == 0:
@@ -83,13 +88,14 @@ def _enumerate(lat: Lattice, max_word: int, beam: float):
         rep = np.repeat(np.arange(end.size), n)
         arc = first[end[rep]] + np.arange(rep.size) - np.repeat(np.cumsum(n) - n, n)
         start, end, ac = start[rep], dst[arc], ac[rep] + sc[arc]
-        syl = syl[rep].copy()
-        syl[:, k] = lab[arc]
+        syl, arcs = syl[rep].copy(), arcs[rep].copy()
+        syl[:, k], arcs[:, k] = lab[arc], order[arc]
         best = np.full(lat.n_nodes, -np.inf)
         np.maximum.at(best, start, ac)
+        # pruned level by level, so every prefix of a kept path is kept (a type move's split needs it)
         keep = ac >= best[start] - beam
-        start, end, ac, syl = start[keep], end[keep], ac[keep], syl[keep]
-        levels.append((start, end, ac, syl))
+        start, end, ac, syl, arcs = start[keep], end[keep], ac[keep], syl[keep], arcs[keep]
+        levels.append((start, end, ac, syl, arcs))
     return [np.concatenate(x) for x in zip(*levels)]
 
 
@@ -115,7 +121,7 @@ def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0
     n_types = types.shape[0]
     pairs = spelling_pairs(types)
     out, offset = [], 0
-    for lat, (start, end, ac, syl) in zip(lattices, paths):
+    for lat, (start, end, ac, syl, arcs) in zip(lattices, paths):
         wt = inverse[offset:offset + start.size]
         offset += start.size
         n = lat.n_nodes
@@ -126,6 +132,7 @@ def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0
         start = np.concatenate([start[o], fin])
         end = np.concatenate([end[o], np.full(fin.size, n)])
         ac = np.concatenate([ac[o], lat.final[fin].astype(float)])
+        arcs = np.concatenate([arcs[o], np.full((fin.size, max_word), -1)])
         wtype = np.concatenate([wt[o], np.full(fin.size, n_types)])
         local = np.concatenate([uinv.reshape(-1)[o], np.full(fin.size, q)])
         v, d = _viterbi(lat)
@@ -141,7 +148,7 @@ def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0
                               np.concatenate([[0], np.cumsum(np.bincount(end, minlength=n + 1))]),
                               v, d, np.append(utypes, n_types), local, cell_h, cell_s, spelling.reshape(q, max_word + 1), by_type,
                               np.concatenate([[0], np.cumsum(np.bincount(local, minlength=q + 1))]),
-                              code[end_order], end_order))
+                              code[end_order], end_order, arcs))
     return out, types
 
 
@@ -305,17 +312,21 @@ def _rng(key) -> np.random.Generator:
 
 def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float = 1.0,
           max_word: int = 8, beam: float = 6.0, anneal: int | None = None, beta0: float = 0.3,
-          resample: bool = True, decode: bool = True):
+          resample: bool = True, decode: bool = True, type_moves: int = 0, type_every: int = 1):
     """latticelm's blocked Gibbs sampler; returns each utterance's words (syllable tuples).
 
     ``decode``: after the last sweep, each utterance gets its most probable path and
     segmentation given the others (``best_words``) instead of its last sample.
+    ``type_moves``: split/merge proposals of whole word types (``type_moves.TypeMoves``) after
+    every ``type_every``-th sweep (0: none).
     """
     rng = _rng(key)
     cands, types = candidates(lattices, max_word, beam)
     model = WordModel(types)
+    moves = TypeMoves(cands, types, max_word)
     anneal = max(1, iterations // 3) if anneal is None else anneal
     current: list[list[int]] = [[] for _ in cands]
+    sigma = np.zeros(len(cands), np.int64)
     for it in range(iterations):
         beta = min(1.0, beta0 + (1.0 - beta0) * it / anneal)
         for u in rng.permutation(len(cands)):
@@ -326,6 +337,10 @@ def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float
                 model.remove(rng, c.wtype[current[u]].tolist())
             current[u] = sample_words(rng, model, c, beta, amw)
             model.add(rng, c.wtype[current[u]].tolist())
+            sigma[u] = moves.sites(u, current[u])
+        if type_moves and (it + 1) % type_every == 0:
+            for _ in range(type_moves):
+                moves.step(rng, model, current, sigma)
         if resample:
             model.resample(rng)
     for u in range(len(cands)) if decode else ():
@@ -347,7 +362,7 @@ def segment(key, lattices_or_strings, method: str = "lattice", iterations: int =
     """Discover words in utterances (lattices, or syllable strings for ``nbest1`` / ``bos``).
 
     ``options`` go to ``gibbs`` (``amw``, ``max_word``, ``beam``, ``anneal``, ``beta0``,
-    ``resample``, ``decode``).
+    ``resample``, ``decode``, ``type_moves``, ``type_every``).
     """
     if method not in METHODS:
         raise SpcoaError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", key="method")
