@@ -147,6 +147,9 @@ def test_segment_methods_and_outputs():
     assert seg.words[-1] == () and seg.O[-1].sum() == 0
     for ws in seg.words[:6]:
         assert [s for w in ws for s in w] == sentence
+    moved = segment(jax.random.key(1), [sentence] * 6 + [[]], method="nbest1", iterations=5, type_moves=20)
+    for ws in moved.words[:6]:  # type moves re-segment, never re-spell
+        assert [s for w in ws for s in w] == sentence
     bos = segment(jax.random.key(0), [sentence], method="bos")
     assert bos.words[0] == tuple((s,) for s in sentence) and bos.O.sum() == len(sentence)
     with pytest.raises(Exception, match="method"):
@@ -166,13 +169,15 @@ def test_command_on_a_lattice_folder(tmp_path, capsys):
     p = argparse.ArgumentParser()
     command.add_arguments(p)
     args = p.parse_args(["--lattices", str(lattices), "--reference", str(reference), "--method", "lattice",
-                         "--seeds", "2", "--iterations", "10", "--out", str(tmp_path / "out"), "--json"])
+                         "--seeds", "2", "--iterations", "10", "--out", str(tmp_path / "out"), "--json",
+                         "--type-moves", "5", "--seed-offset", "1"])
     assert command.main(args) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["PAR_sentence"]["n"] == 2 and len(result["per_seed"]["PAR_sentence"]) == 2
     # a single path: only the segmentation can err, and the delimiters are 3 of ~14 letters
     assert 0.75 < result["PAR_sentence"]["mean"] <= 1.0
-    written = (tmp_path / "out" / "seed_1.txt").read_text().splitlines()
+    assert result["seed_offset"] == 1 and len(result["per_seed"]["words_per_utterance"]) == 2
+    written = (tmp_path / "out" / "seed_2.txt").read_text().splitlines()
     assert len(written) == len(text) and "".join(written[1].split()) == "geNkaNdesu"
     bad = tmp_path / "short.txt"
     bad.write_text("ここ\n", encoding="utf-8")

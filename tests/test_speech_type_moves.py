@@ -161,8 +161,8 @@ def test_blocked_and_type_moves_sample_the_exact_posterior():
     rng = np.random.default_rng(5)
     current = [[] for _ in cands]
     sigma = np.zeros(len(cands), np.int64)
-    counts: Counter = Counter()
     sweeps, burn = 6000, 100
+    drawn = []
     for sweep in range(sweeps + burn):
         # one utterance by a blocked draw, then type moves: most of the mixing is theirs
         for u in (rng.permutation(len(cands)) if sweep < 2 else [rng.integers(len(cands))]):
@@ -175,20 +175,30 @@ def test_blocked_and_type_moves_sample_the_exact_posterior():
         for _ in range(3):
             moves.step(rng, model, current, sigma)
         if sweep >= burn:
-            counts[_state(cands, types, current)] += 1
+            drawn.append(_state(cands, types, current))
     keys = sorted(exact, key=exact.get, reverse=True)
+    index = {k: i for i, k in enumerate(keys)}
+    drawn = np.array([index[x] for x in drawn])
     p = np.array([exact[k] for k in keys])
-    observed = np.array([counts[k] for k in keys])
+    observed = np.bincount(drawn, minlength=p.size)
     # bins of under 10 expected draws pooled into one
     small = p * sweeps < 10
     p = np.append(p[~small], p[small].sum())
     observed = np.append(observed[~small], observed[small].sum())
-    assert observed.sum() == sweeps and (~small).sum() >= 8  # a posterior spread over many states
+    assert observed.sum() == sweeps and (~small).sum() >= 20  # a posterior spread over many states
     assert 0.2 < moves.accepted / moves.proposed < 0.9
-    # the draws are correlated: a chi-square on them would be too strict, so the statistic is
-    # divided by an upper bound of the autocorrelation time of the bin indicators (measured: < 3)
-    chi2 = ((observed - p * sweeps) ** 2 / (p * sweeps)).sum() / 3.0
+    # the draws are correlated: the chi-square statistic is divided by the largest integrated
+    # autocorrelation time of the likeliest states' indicators (about 2-3 here)
+    tau = max(_autocorrelation_time(drawn == b) for b in range(8))
+    assert 1.0 < tau < 6.0
+    chi2 = ((observed - p * sweeps) ** 2 / (p * sweeps)).sum() / tau
     assert stats.chi2.sf(chi2, p.size - 1) > 1e-3
+
+
+def _autocorrelation_time(x, lags=40):
+    x = x - x.mean()
+    rho = np.array([(x[:-k] * x[k:]).mean() for k in range(1, lags)]) / (x * x).mean()
+    return 1.0 + 2.0 * rho[rho > 0].sum()
 
 
 def test_seating_stays_consistent_and_a_rejection_restores_it():
@@ -230,3 +240,26 @@ def test_seating_stays_consistent_and_a_rejection_restores_it():
                 assert c.end[cur[-1]] == c.viterbi.size - 1
         model.resample(rng)
     assert moves.accepted > 5 and moves.proposed - moves.accepted > 5
+
+
+def test_sequential_weight_is_an_unbiased_estimate_of_the_marginal():
+    """exp of what ``add`` returns, over its random seatings, averages to the exact probability of
+    the words summed over every seating (what makes the MH ratio the joint's, not a plug-in's)."""
+    d, theta = 0.8, 0.3
+    cands, types, _, p0 = _setup(d, theta)
+    spelled = {tuple(t[t >= 0].tolist()): k for k, t in enumerate(types)}
+    joint = tuple(tuple((s,) for s in u) for u in CORPUS)  # syllables as words: contexts shared
+    by_context: dict = {}
+    for words in joint:
+        for v, w in zip(["BOS", *words], [*words, "EOS"]):
+            by_context.setdefault(v, []).append(w)
+    exact = math.prod(_py_marginal(ds, d, theta, p0) for ds in by_context.values())
+    rng = np.random.default_rng(11)
+    weights = []
+    for _ in range(3000):
+        model = _frozen_model(types, d, theta)
+        weights.append(math.exp(sum(model.add(rng, [spelled[w] for w in words]) for words in joint)))
+    weights = np.array(weights)
+    se = weights.std() / math.sqrt(weights.size)
+    assert weights.std() > 0.01 * weights.mean()  # the seating matters: not a constant
+    assert abs(weights.mean() - exact) < 4 * se

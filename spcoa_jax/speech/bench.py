@@ -23,6 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--utterances", type=int, default=90,
                    help="corpus size: SIGVerseV2's 90 sentences repeated, each copy recognized afresh")
     p.add_argument("--beam", type=float, default=None, help="candidate-word beam (default: gibbs's)")
+    p.add_argument("--type-moves", type=int, default=0, help="type-based proposals after each sweep")
 
 
 def simulated_corpus(key, n: int):
@@ -40,6 +41,8 @@ def run(args: argparse.Namespace) -> dict:
     the recognizer is not."""
     lats = simulated_corpus(jax.random.key(0), args.utterances)
     options = {} if args.beam is None else {"beam": args.beam}
+    if args.type_moves:
+        options["type_moves"] = args.type_moves
     gibbs(jax.random.key(1), lats[:4], 1)  # warm-up (nothing here is compiled)
     t, cpu = time.perf_counter(), time.process_time()
     gibbs(jax.random.key(2), lats, args.iterations, **options)
