@@ -124,11 +124,12 @@ class WordModel:
                 u.add(rng, 0, s, self._uniform)
 
     def remove(self, rng, words, score: bool = False) -> float:
-        """Unseat an utterance seated by ``add``, last bigram first. With ``score``, returns what
-        ``add`` would have returned for the seating it leaves: the log predictive of each bigram
-        at the seating right after its removal (else 0)."""
+        """Unseat an utterance seated by ``add``. With ``score``, last bigram first, and returns
+        what ``add`` would have returned for the seating it leaves: the log predictive of each
+        bigram at the seating right after its removal; else in ``add``'s order, returning 0."""
         log_p = 0.0
-        for v, w in reversed(list(zip([self.W, *words], [*words, self.W]))):
+        bigrams = list(zip([self.W, *words], [*words, self.W]))
+        for v, w in reversed(bigrams) if score else bigrams:
             if self.word2.remove(rng, v, w) and self.word1.remove(rng, 0, w) and w != self.W:
                 self._version += 1
                 for h, s in self._spelling(w):

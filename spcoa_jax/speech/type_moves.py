@@ -21,15 +21,17 @@ where pi is the language model's joint probability of the affected utterances' w
 others'.
 
 What pi is here. The model keeps explicit Pitman-Yor seatings (``npylm.WordModel``), so the
-chain's state is (words, seating). The affected utterances' customers are removed, last first;
-the log predictive of each just after its removal adds up to log p(x_A, S_A | S_-A) - log q(S_A |
-x_A, S_-A), where q is the sequential seating of ``add``; adding the proposal's words with ``add``
-draws S'_A from q and gives the same quantity for (x'_A, S'_A). That is an MH move on (x_A, S_A)
-with proposal f(x) × q: exact on the joint of words and seating (an independence-type proposal of
-the seating, as in particle MCMC, Andrieu, Doucet & Holenstein 2010), not an approximation by
-re-estimating the current state's probability, because a rejection restores the exact earlier
-seating (``WordModel.undo``). As everywhere in this sampler, the base measure p0 of a word is
-read at the spelling model's seating before its syllables are seated (NPYLM's convention).
+chain's state is (words, seating). The affected utterances' customers are removed, last first
+(a table chosen by size: by exchangeability, a draw of which customers were theirs); the log
+predictive of each just after its removal adds up to log p(x_A, S_A | S_-A) - log q(S_A | x_A,
+S_-A), q being the sequential seating of ``add``. Adding the proposal's words with ``add`` draws
+S'_A from q and gives the same quantity for (x'_A, S'_A). That makes the move Metropolis-Hastings
+on (x_A, S_A) with the proposal f(x) × q (the seating proposed as in particle MCMC, Andrieu,
+Doucet & Holenstein 2010): exact on the joint of words and seating, with no plug-in estimate of
+the current state's probability, because a rejection restores the exact earlier seating
+(``WordModel.undo``). Two conventions of the whole sampler stay as they are: a word's base
+measure p0 is read at the spelling model's seating before its syllables are seated (NPYLM), and
+the blocked draw scores an utterance's words at the others' seating (latticelm), not sequentially.
 """
 
 from __future__ import annotations
