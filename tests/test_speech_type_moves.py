@@ -258,7 +258,7 @@ def test_sequential_weight_is_an_unbiased_estimate_of_the_marginal():
     weights = []
     for _ in range(3000):
         model = _frozen_model(types, d, theta)
-        weights.append(math.exp(sum(model.add(rng, [spelled[w] for w in words]) for words in joint)))
+        weights.append(math.exp(sum(model.add(rng, [spelled[w] for w in words], score=True) for words in joint)))
     weights = np.array(weights)
     se = weights.std() / math.sqrt(weights.size)
     assert weights.std() > 0.01 * weights.mean()  # the seating matters: not a constant

@@ -94,14 +94,15 @@ class WordModel:
         p1 = self.word1.predictive1(0, w, math.exp(self.log_p0(w)))
         return math.log(self.word2.predictive1(v, w, p1))
 
-    def add(self, rng, words) -> float:
-        """Seat an utterance: the bigrams BOS w1, w1 w2, …, wn EOS. Returns the sum of their log
-        predictive probabilities, each at the seating just before it (sequential)."""
+    def add(self, rng, words, score: bool = False) -> float:
+        """Seat an utterance: the bigrams BOS w1, w1 w2, …, wn EOS. With ``score``, returns the
+        sum of their log predictive probabilities, each at the seating just before it (else 0)."""
         log_p = 0.0
         for v, w in zip([self.W, *words], [*words, self.W]):
             p0 = math.exp(self.log_p0(w))
             p1 = self.word1.predictive1(0, w, p0)
-            log_p += math.log(self.word2.predictive1(v, w, p1))
+            if score:
+                log_p += math.log(self.word2.predictive1(v, w, p1))
             if self.word2.add(rng, v, w, p1):
                 if self.word1.add(rng, 0, w, p0) and w != self.W:
                     self._spell(rng, w)

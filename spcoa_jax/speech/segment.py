@@ -338,7 +338,8 @@ def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float
                 model.remove(rng, c.wtype[current[u]].tolist())
             current[u] = sample_words(rng, model, c, beta, amw)
             model.add(rng, c.wtype[current[u]].tolist())
-            sigma[u] = moves.sites(u, current[u])
+            if type_moves:
+                sigma[u] = moves.sites(u, current[u])
         if type_moves and (it + 1) % type_every == 0:
             for _ in range(type_moves):
                 moves.step(rng, model, current, sigma)

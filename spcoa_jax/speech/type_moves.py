@@ -77,7 +77,7 @@ class TypeMoves:
         affected = sorted(new)
         model.begin()
         log_old = sum(model.remove(rng, self._wtypes(v, current[v]), score=True) for v in reversed(affected))
-        log_new = sum(model.add(rng, self._wtypes(v, new[v])) for v in affected)
+        log_new = sum(model.add(rng, self._wtypes(v, new[v]), score=True) for v in affected)
         if math.log(rng.random()) < log_new - log_old + log_hastings:
             model.commit()
             for v in affected:
