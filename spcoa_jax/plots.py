@@ -455,11 +455,12 @@ def _particles(ax, grid: _Map, x: np.ndarray, log_w: np.ndarray, x_true: np.ndar
                title: str) -> None:
     """Particles as arrows (pose and heading), opaque in proportion to their normalized weight."""
     _draw_map(ax, grid)
+    log_w = np.asarray(log_w, np.float64)  # float32 arithmetic can put an alpha at 1 + 1e-7
     w = np.exp(log_w - np.max(log_w)) if np.isfinite(np.max(log_w)) else np.ones_like(log_w)
     w = w / w.sum()
     colour = np.zeros((x.shape[0], 4))
     colour[:, 0] = 0.85
-    colour[:, 3] = 0.15 + 0.85 * w / w.max()
+    colour[:, 3] = np.clip(0.15 + 0.85 * w / w.max(), 0.0, 1.0)
     span = max(grid.view[1] - grid.view[0], grid.view[3] - grid.view[2])
     ax.quiver(x[:, 0], x[:, 1], np.cos(x[:, 2]), np.sin(x[:, 2]), color=colour, angles="xy",
               scale_units="xy", scale=40.0 / span, width=0.004, zorder=3)

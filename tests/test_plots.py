@@ -87,7 +87,9 @@ def make_run(root, rng=None):
             before = np.column_stack([rng.uniform(0, 4, (M, 2)), rng.uniform(-np.pi, np.pi, M)])
             after = np.column_stack([CENTRES[0] + rng.normal(0, 0.1, (M, 2)), np.zeros(M)])
             np.savez(tdir / f"particles_{cond}.npz", before=before, after=after,
-                     before_w=np.full(M, -np.log(M)), after_w=rng.normal(size=M),
+                     # float32, as the runner saves them (float32 alpha once rounded above 1)
+                     before_w=np.full(M, -np.log(M), np.float32),
+                     after_w=rng.normal(size=M).astype(np.float32),
                      x_true=np.array([1.0, 1.0, 0.0]), step=np.int32(10))
         for cond in ("lattice/spcoa", "bos/spcoa", "lattice/dpm"):
             rows.append({"trial": trial, "condition": cond, "ARI_C": 0.5, "ARI_i": 0.5})
