@@ -7,7 +7,9 @@ import pytest
 
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
 from spcoa_jax.localize.motion import make_noise
-from spcoa_jax.localize.sensor import beam_params, likelihood_field, likelihood_field_params, make_sensor, ray_caster
+from spcoa_jax.localize.sensor import (DistanceFilter, ShortReadings, beam_params, likelihood_field,
+                                       likelihood_field_params, make_sensor, range_lookup, ray_caster,
+                                       short_params)
 from spcoa_jax.metrics import ear, localization_error
 from spcoa_jax.world.grid import make_grid
 from spcoa_jax.world.simulate import simulate_stream
@@ -403,3 +405,37 @@ def test_a_shared_gate_gives_each_run_its_own_speech_terms(stream):
     assert np.ptp(loglik[0]) > 0.1 and rate[0] > 0.0
     silent = jax.vmap(both, in_axes=(0, 0, None))(jnp.zeros(3, bool), O, jnp.bool_(False))
     assert np.all(np.asarray(silent[0]) == 0.0) and np.all(np.asarray(silent[2]) == 0.0)
+
+
+def test_distance_filter_keeps_the_cloud_off_an_unmapped_box():
+    """A 4 m × 2 m corridor; for steps 5-44 a box the map lacks stands 0.3 m in front of the end
+    wall, across the middle beams. The likelihood field pulls the cloud forward, to where the box
+    readings would land on the mapped wall (0.3 m); the distance filter drops those beams (their
+    P(short) is high under the belief) and tracks on the side walls and the odometry."""
+    occ = np.zeros((40, 80), np.float32)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = 1.0
+    mapped = make_grid(occ, 0.05)
+    boxed = occ.copy()
+    boxed[8:32, 73:79] = 1.0
+    sensor = make_sensor(beams=16, fov=np.deg2rad(60), max_range=4.0)
+    steps = 50
+    x = np.linspace(0.4, 1.9, steps + 1)
+    poses = np.column_stack([x, np.full_like(x, 1.0), np.zeros_like(x)]).astype(np.float32)
+    noise = make_noise(0.01, 0.005, 0.01, 0.005)
+    scans = beam_params(z_hit=0.9, z_short=0.02, z_max=0.04, z_rand=0.04, sigma_hit=0.02)
+    clear = simulate_stream(jax.random.key(1), ray_caster(mapped), sensor, poses[0], poses[1:], noise, scans)
+    blocked = simulate_stream(jax.random.key(1), ray_caster(make_grid(boxed, 0.05)), sensor, poses[0],
+                              poses[1:], noise, scans)
+    box_on = (np.arange(steps) >= 5) & (np.arange(steps) < 45)
+    z = jnp.where(box_on[:, None], blocked.z, clear.z)
+    field = likelihood_field(mapped, sensor, likelihood_field_params(0.8, 0.1, 0.1, 0.1))
+    short = ShortReadings(field, range_lookup(mapped, sensor, headings=180), short_params(0.2, 0.1))
+    # a generous motion model, so that a pull has room to act
+    run = lambda model: localization_error(mcl(
+        jax.random.key(0), particles_at(clear.x0, 300), clear.u, z, model,
+        make_noise(0.05, 0.01, 0.2, 0.01), MCLConfig(ess_threshold=1.0), grid=mapped)[1].mean,
+        clear.x_true)
+    plain = np.asarray(run(field))
+    filtered = np.asarray(run(DistanceFilter(short, jnp.float32(0.5))))
+    assert plain[box_on].mean() > 0.15 and plain.max() > 0.25
+    assert filtered[box_on].mean() < 0.04 and filtered.max() < 0.1

@@ -7,9 +7,9 @@ import pytest
 from scipy import integrate, ndimage, stats
 
 from spcoa_jax.localize.sensor import (
-    BeamModel, ShortReadings, beam_log_density, beam_params, likelihood_field,
+    BeamModel, DistanceFilter, ShortReadings, Tempered, beam_log_density, beam_params, likelihood_field,
     likelihood_field_params, make_sensor, range_lookup, ray_caster, sample_beam_model,
-    short_log_density, short_params)
+    scan_log_likelihood, short_log_density, short_params, short_posterior)
 from spcoa_jax.world.grid import distance_field, make_grid
 
 RES = 0.05
@@ -278,3 +278,43 @@ def test_a_problem_with_short_readings_weights_by_them(box):
     assert np.isfinite(ll) and ll != float(sensor_model(problem).log_likelihood(z, x)[0])
     with pytest.raises(ValueError, match="not both"):
         sensor_model(short._replace(beam_skip=(0.1, 0.5, 0.9)))
+    filtered = sensor_model(short._replace(distance_filter=jnp.float32(0.5)))
+    assert isinstance(filtered, DistanceFilter) and isinstance(filtered.short, ShortReadings)
+    with pytest.raises(ValueError, match="short readings"):
+        sensor_model(problem._replace(distance_filter=jnp.float32(0.5)))
+
+
+def test_distance_filter_p_short_matches_the_mixture_posterior(box):
+    """Oracle (float64): P(short | z_b, bel) = Σ_i w_i w·truncexpon(z_b; z*_i + bias) /
+    Σ_i w_i [(1 - w)·exp(field_ib) + w·truncexpon(z_b; z*_i + bias)], 0 for a max-range reading;
+    the scan keeps the mixture's terms of the beams at or under the threshold, for every particle."""
+    sensor = make_sensor(beams=6, fov=np.pi / 2, max_range=4.0)
+    field = likelihood_field(box, sensor, likelihood_field_params(0.8, 0.15, 0.05, 0.1))
+    w, lam, bias, threshold = 0.2, 0.8, 0.1, 0.5
+    short = ShortReadings(field, range_lookup(box, sensor, headings=90), short_params(w, lam, bias))
+    model = DistanceFilter(short, jnp.float32(threshold))
+    x = jnp.array([[0.5, 1.0, 0.0], [0.6, 0.9, 0.1], [0.4, 1.1, -0.1], [1.5, 0.5, 2.0]], jnp.float32)
+    # beam 0: on the mapped wall (z* 2.0-2.1 m, the last particle aside); 1-3: short of every
+    # z*, in the open; 4: beyond the wall; 5: no return
+    z = jnp.array([2.1, 0.7, 1.2, 1.5, 3.9, 4.0], jnp.float32)
+    log_w = jnp.log(jnp.array([0.4, 0.3, 0.25, 0.05], jnp.float32))
+    got = np.asarray(short_posterior(*model.components(z, x), log_w), np.float64)
+
+    log_lf = np.asarray(field.beam_log_likelihood(z, x), np.float64)
+    expected = np.asarray(short.lookup.expected_ranges(sensor, x), np.float64) + bias
+    zz = np.broadcast_to(np.asarray(z, np.float64), expected.shape)
+    p_short = w * np.where(zz <= expected, stats.truncexpon.pdf(zz, lam * expected, scale=1 / lam), 0.0)
+    p_short[:, -1] = 0.0
+    p = (1 - w) * np.exp(log_lf) + p_short
+    p[:, -1] = (1 - w) * np.exp(log_lf[:, -1])
+    wt = np.exp(np.asarray(log_w, np.float64))[:, None]
+    want = (wt * p_short).sum(0) / (wt * p).sum(0)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+    assert got[1:4].min() > threshold > got[[0, 4, 5]].max()  # the cases say what they are
+
+    kept = want <= threshold
+    total = np.asarray(model.belief_log_likelihood(z, x, log_w), np.float64)
+    np.testing.assert_allclose(total, (np.log(p) * kept).sum(1), rtol=1e-4)
+    # MCL reaches it, through a temper too, with the predicted weights
+    np.testing.assert_allclose(np.asarray(scan_log_likelihood(Tempered(model, jnp.float32(0.25)), z, x, log_w)),
+                               0.25 * total, rtol=1e-4)

@@ -34,6 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--short-readings", action="store_true",
                         help="with --data: weight scans by the likelihood field with short "
                              "readings (ray-cast table, no beam skipping) instead of the default")
+    parser.add_argument("--distance-filter", action="store_true",
+                        help="with --data: weight scans by the likelihood field with short "
+                             "readings, leaving out for every particle the beams more probably "
+                             "caused by unmapped things than by the map under the predicted "
+                             "belief (Fox et al. 1999's distance filter; sensor.DistanceFilter)")
     parser.add_argument("--resampler", default="systematic",
                         choices=["systematic", "stratified", "multinomial", "residual"])
     parser.add_argument("--concepts", help="a folder saved by 'spcoa learn --out': localize with "
@@ -158,8 +163,9 @@ def main(args: argparse.Namespace) -> int:
                        inject=args.inject)
     if not 0.0 <= args.speech_epsilon < 1.0:
         raise SpcoaError(f"--speech-epsilon must be in [0, 1), got {args.speech_epsilon}")
-    if args.short_readings and not args.data:
-        raise SpcoaError("--short-readings needs --data (the built-in worlds use the plain field)")
+    if (args.short_readings or args.distance_filter) and not args.data:
+        raise SpcoaError("--short-readings and --distance-filter need --data (the built-in "
+                         "worlds use the plain field)")
     run = jax.vmap(partial(localize, num_particles=args.particles, config=config,
                            global_start=args.global_start,
                            concept_proposal=args.concept_proposal,
@@ -177,7 +183,8 @@ def main(args: argparse.Namespace) -> int:
     elif args.world:
         problems = [world_problem(args.world, seed) for seed in range(args.seeds)]
     else:  # one recorded stream: the trials differ only in their keys
-        problems = [data_problem(args.data, short_readings=args.short_readings)] * args.seeds
+        problems = [data_problem(args.data, short_readings=args.short_readings,
+                                 distance_filter=args.distance_filter)] * args.seeds
     batch = stack(problems)
     spoken = None
     if theta is not None:

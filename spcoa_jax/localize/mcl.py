@@ -57,6 +57,7 @@ from kernels.resampling import ess, resample_if_needed
 from spcoa_jax.localize import smoother
 from spcoa_jax.localize.motion import OdometryNoise, sample_motion, wrap_angle
 from spcoa_jax.localize.pose import weighted_pose_mean
+from spcoa_jax.localize.sensor import scan_log_likelihood
 from spcoa_jax.world.grid import OccupancyGrid, free_mask, sample_free_poses, world_to_cell
 
 ExtraLogLik = Callable[[Any, Any, jnp.ndarray], jnp.ndarray]
@@ -252,7 +253,7 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, gr
                     lost, lambda: (sample_free_poses(k_lost, grid, num),
                                    jnp.full((num,), -jnp.log(jnp.float32(num)))),
                     lambda: (x, log_w))
-        log_w = log_w + sensor_model.log_likelihood(z_t, x) + extra(extra_params, data_t, x)
+        log_w = log_w + scan_log_likelihood(sensor_model, z_t, x, log_w) + extra(extra_params, data_t, x)
         log_evidence = jax.scipy.special.logsumexp(log_w)
         finite = jnp.isfinite(log_evidence)
         # A step where every particle is impossible keeps the old weights instead of NaN.

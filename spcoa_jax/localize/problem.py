@@ -14,8 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.localize.motion import OdometryNoise, make_noise
-from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeLookup, RangeSensor,
-                                       ShortParams, ShortReadings, Tempered, beam_skip,
+from spcoa_jax.localize.sensor import (DistanceFilter, LikelihoodFieldParams, RangeLookup,
+                                       RangeSensor, ShortParams, ShortReadings, Tempered, beam_skip,
                                        likelihood_field, likelihood_field_params, range_lookup,
                                        short_params)
 from spcoa_jax.world.grid import OccupancyGrid
@@ -65,6 +65,21 @@ half of it in 2 more: over seeds 0-9 mean error 1.20 m (median 0.49), EAR 0.66, 
 default's 0.274 m / 0.864. Neither beam skipping on top (0.25-0.36 m on seeds 0, 1, 3, 5-7),
 local injection (augmented MCL, lost on seeds 0, 1, 5, 7) nor a scan weight of 1/8 (seed 7
 still lost) made it reliable."""
+SIGVERSE_DISTANCE_FILTER = 0.5
+"""The threshold on P(short | z_b, bel) of :class:`sensor.DistanceFilter` on SIGVerseV2
+(``data_problem(distance_filter=True)``): a beam goes when an unmapped cause is the more probable
+one, the Bayes decision between the two causes at equal costs (Fox et al. used 0.99; with the
+fitted mixture a reading in open space short of z* gets P(short) of only 0.55-0.57, so 0.99
+would drop nothing).
+
+Not the default: on the 10 seeds (0-9, batched, 1,000 particles) it tracks worse than beam
+skipping. Where a seed keeps the robot it meets the target (threshold 0.5: seed 4 0.181 m /
+EAR 0.934; threshold 0.3: seeds 3, 6, 7 at 0.166-0.216 m, seed 3 EAR 0.952) and it beats the
+default at 2,000-2,500, 4,500-5,500 and 6,500 (the default's TV/sofa pulls), but the cloud
+slips off in 1,290-1,470, before the unmapped object of 1,472-1,482, and does not come back:
+0.5 gives 1.76 m / EAR 0.51 over seeds 0-9, 0.3 gives 0.91 m / 0.70 (default 0.276 m / 0.863).
+With augmented MCL's local injection it is lost everywhere (threshold 0.3, per-beam evidence:
+2.71 m; the default with the same injection: 0.40 m / 0.67). WEIGHTS"""
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
@@ -83,7 +98,9 @@ class Problem(NamedTuple):
     for the plain likelihood field; weight: [] the scan log-likelihood's weight
     (:class:`sensor.Tempered`), or None for 1; short: ``ShortParams`` of the short-reading
     component (:class:`sensor.ShortReadings`) and ranges: its ray-cast lookup table, or None
-    for neither (:func:`sensor_model` builds the model to use)."""
+    for neither; distance_filter: [] with short readings, the threshold on P(short) of
+    :class:`sensor.DistanceFilter`, or None for no filter (:func:`sensor_model` builds the model
+    to use)."""
 
     grid: OccupancyGrid
     sensor: RangeSensor
@@ -97,15 +114,20 @@ class Problem(NamedTuple):
     weight: jnp.ndarray | None = None
     short: ShortParams | None = None
     ranges: RangeLookup | None = None
+    distance_filter: jnp.ndarray | None = None
 
 
 def sensor_model(problem: Problem):
     """The sensor model p(z_t | x_t) MCL weights ``problem``'s particles with."""
     model = likelihood_field(problem.grid, problem.sensor, problem.lf_params)
+    if problem.distance_filter is not None and problem.short is None:
+        raise ValueError("a Problem's distance filter works on short readings: set short too")
     if problem.short is not None:
         if problem.beam_skip is not None:
             raise ValueError("a Problem takes short readings or beam skipping, not both")
         model = ShortReadings(model, problem.ranges, problem.short)
+        if problem.distance_filter is not None:
+            model = DistanceFilter(model, problem.distance_filter)
     if problem.beam_skip is not None:
         model = beam_skip(model, problem.lf_params, *problem.beam_skip)
     if problem.weight is not None:
@@ -128,10 +150,12 @@ def world_problem(world: str, seed: int, beam_stride: int = BUILTIN_BEAM_STRIDE)
                    np.ones(trial.stream.u.shape[0], bool), spoken)
 
 
-def data_problem(path: str | Path, short_readings: bool = False) -> Problem:
+def data_problem(path: str | Path, short_readings: bool = False,
+                 distance_filter: bool = False) -> Problem:
     """The stream of a SpCoDataset folder (SIGVerseV2's; true poses exact at teaching steps),
     weighted by the likelihood field with beam skipping, or with ``short_readings`` by the
-    likelihood field with short readings (``SIGVERSE_SHORT``) and no skipping."""
+    likelihood field with short readings (``SIGVERSE_SHORT``) and no skipping, or with
+    ``distance_filter`` by those behind the distance filter (``SIGVERSE_DISTANCE_FILTER``)."""
     from spcoa_jax.errors import SpcoaError
     from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
     from spcoa_jax.world.layouts import held_out_sentence
@@ -149,11 +173,14 @@ def data_problem(path: str | Path, short_readings: bool = False) -> Problem:
                       tuple(jnp.float32(SIGVERSE_BEAM_SKIP[k]) for k in
                             ("skip_distance", "min_explained", "max_skipped")),
                       jnp.float32(SIGVERSE_WEIGHT))
-    if not short_readings:
+    if not (short_readings or distance_filter):
         return problem
-    return problem._replace(lf_params=likelihood_field_params(**SIGVERSE_SHORT_LF), beam_skip=None,
-                            short=short_params(**SIGVERSE_SHORT),
-                            ranges=range_lookup(data.grid, sensor))
+    problem = problem._replace(lf_params=likelihood_field_params(**SIGVERSE_SHORT_LF), beam_skip=None,
+                               short=short_params(**SIGVERSE_SHORT),
+                               ranges=range_lookup(data.grid, sensor))
+    if distance_filter:
+        problem = problem._replace(distance_filter=jnp.float32(SIGVERSE_DISTANCE_FILTER))
+    return problem
 
 
 def sigverse_fitted_sensor(sensor: RangeSensor) -> RangeSensor:

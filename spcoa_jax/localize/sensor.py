@@ -150,6 +150,20 @@ class Tempered(NamedTuple):
         """weight · log p(z_t | x_t) [M]."""
         return self.weight * self.model.log_likelihood(z, x)
 
+    def belief_log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray, log_w: jnp.ndarray) -> jnp.ndarray:
+        """weight · :func:`scan_log_likelihood` of the wrapped model [M]."""
+        return self.weight * scan_log_likelihood(self.model, z, x, log_w)
+
+
+def scan_log_likelihood(model, z: jnp.ndarray, x: jnp.ndarray, log_w: jnp.ndarray) -> jnp.ndarray:
+    """log p(z_t | x_t) [M] as MCL weights particles ``x [M, 3]`` whose predicted normalized
+    log-weights are ``log_w [M]``: a model that decides per scan which beams the map explains
+    under the current belief (:class:`DistanceFilter`) has a ``belief_log_likelihood``; every
+    other model ignores the weights."""
+    if hasattr(model, "belief_log_likelihood"):
+        return model.belief_log_likelihood(z, x, log_w)
+    return model.log_likelihood(z, x)
+
 
 def beam_skip(field: LikelihoodField, params: LikelihoodFieldParams, skip_distance: float = 0.1,
               min_explained: float = 0.5, max_skipped: float = 0.9) -> BeamSkip:
@@ -397,3 +411,53 @@ def mix_short(log_lf: jnp.ndarray, z: jnp.ndarray, expected: jnp.ndarray, params
     mixed = jnp.logaddexp(kept, jnp.log(w) + short_log_density(z, expected, params.lambda_short))
     # a max-range reading is no short reading: the field's z_max term alone
     return jnp.where(z >= max_range, kept, mixed)
+
+
+class DistanceFilter(NamedTuple):
+    """The distance filter of Fox, Burgard & Thrun (1999, "Markov localization for mobile robots
+    in dynamic environments", §3.2) over the likelihood field with short readings: a beam whose
+    reading was, under the predicted belief, more probably caused by something the map lacks
+    than by the map, P(short | z_b, bel) > ``threshold``, is left out for every particle; the
+    other beams score by the mixture of :class:`ShortReadings`.
+
+    P(short | z_b, bel) = Σ_i w_i z_short p_short(z_b | z*_i) / Σ_i w_i p(z_b | x_i) is the
+    posterior of the mixture's short component with the particles' weights w_i as the prior over
+    poses. A reading short of z* in open space (the sofa, a counter, a person) gets most of it
+    under a cloud that agrees where the map is open; one whose endpoint lands on a mapped face,
+    or passes through a mapped wall, gets little. Per-particle short densities would let a
+    wrong particle that puts the reading next to some mapped wall win on it; deciding once per
+    scan removes that pull, and a scan of unmapped objects alone becomes an odometry step.
+    """
+
+    short: ShortReadings
+    threshold: jnp.ndarray
+
+    def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] under a uniform belief over ``x``."""
+        return self.belief_log_likelihood(z, x, jnp.full(x.shape[0], -jnp.log(x.shape[0]), x.dtype))
+
+    def belief_log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray, log_w: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] over the beams kept under the belief ``log_w [M]`` (normalized)."""
+        log_p, log_short = self.components(z, x)
+        keep = ~(short_posterior(log_p, log_short, log_w) > self.threshold)
+        return jnp.sum(jnp.where(keep[None, :], log_p, 0.0), axis=1)
+
+    def components(self, z: jnp.ndarray, x: jnp.ndarray):
+        """Per-beam [M, B] log p(z_b | x) of the mixture and log of its short part,
+        log z_short p_short(z_b | z*(x)) (-inf for max-range readings, which are never short)."""
+        sensor, params = self.short.field.sensor, self.short.params
+        expected = self.short.lookup.expected_ranges(sensor, x)
+        log_lf = self.short.field.beam_log_likelihood(z, x)
+        log_p = mix_short(log_lf, z[None], expected, params, sensor.max_range)
+        expected = jnp.where(expected > 0, expected + params.range_bias, 0.0)
+        log_short = jnp.log(params.z_short) + short_log_density(z[None], expected, params.lambda_short)
+        return log_p, jnp.where(z[None] >= sensor.max_range, -jnp.inf, log_short)
+
+
+def short_posterior(log_p: jnp.ndarray, log_short: jnp.ndarray, log_w: jnp.ndarray) -> jnp.ndarray:
+    """P(short | z_b, bel) [B]: the short component's share of the belief-averaged density of
+    each beam, from per-beam log densities ``log_p`` and short parts ``log_short`` [M, B] and
+    normalized log-weights ``log_w [M]``; 0 where no particle gives the reading any density."""
+    num = jax.scipy.special.logsumexp(log_w[:, None] + log_short, axis=0)
+    den = jax.scipy.special.logsumexp(log_w[:, None] + log_p, axis=0)
+    return jnp.where(jnp.isfinite(den), jnp.exp(jnp.minimum(num - den, 0.0)), 0.0)
