@@ -79,7 +79,10 @@ default at 2,000-2,500, 4,500-5,500 and 6,500 (the default's TV/sofa pulls), but
 slips off in 1,290-1,470, before the unmapped object of 1,472-1,482, and does not come back:
 0.5 gives 1.76 m / EAR 0.51 over seeds 0-9, 0.3 gives 0.91 m / 0.70 (default 0.276 m / 0.863).
 With augmented MCL's local injection it is lost everywhere (threshold 0.3, per-beam evidence:
-2.71 m; the default with the same injection: 0.40 m / 0.67). WEIGHTS"""
+2.71 m; the default with the same injection: 0.40 m / 0.67). The scan weight matters most: at
+threshold 0.3, weights 1/2, 1/4, 1/8 give 1.32, 0.91, 0.31 m (EAR 0.58, 0.70, 0.83); at 1/8
+five seeds are at 0.18-0.19 m and the median is 0.24 m (default 0.276), but seeds 4, 7, 8 drift
+to 0.49-0.63 m (all chosen on seeds 0-9; weights below 1/8 are untried)."""
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
