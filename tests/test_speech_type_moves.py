@@ -166,12 +166,7 @@ def test_blocked_and_type_moves_sample_the_exact_posterior():
     for sweep in range(sweeps + burn):
         # one utterance by a blocked draw, then type moves: most of the mixing is theirs
         for u in (rng.permutation(len(cands)) if sweep < 2 else [rng.integers(len(cands))]):
-            c = cands[u]
-            if current[u]:
-                model.remove(rng, c.wtype[current[u]].tolist())
-            current[u] = sample_words(rng, model, c)
-            model.add(rng, c.wtype[current[u]].tolist())
-            sigma[u] = moves.sites(u, current[u])
+            _blocked_draw(rng, model, moves, cands, current, sigma, u)
         for _ in range(3):
             moves.step(rng, model, current, sigma)
         if sweep >= burn:
@@ -195,6 +190,16 @@ def test_blocked_and_type_moves_sample_the_exact_posterior():
     assert stats.chi2.sf(chi2, p.size - 1) > 1e-3
 
 
+def _blocked_draw(rng, model, moves, cands, current, sigma, u):
+    """Utterance u's blocked draw: its words out, a path and segmentation drawn, back in."""
+    c = cands[u]
+    if current[u]:
+        model.remove(rng, c.wtype[current[u]].tolist())
+    current[u] = sample_words(rng, model, c)
+    model.add(rng, c.wtype[current[u]].tolist())
+    sigma[u] = moves.sites(u, current[u])
+
+
 def _autocorrelation_time(x, lags=40):
     x = x - x.mean()
     rho = np.array([(x[:-k] * x[k:]).mean() for k in range(1, lags)]) / (x * x).mean()
@@ -213,12 +218,7 @@ def test_seating_stays_consistent_and_a_rejection_restores_it():
     sigma = np.zeros(len(cands), np.int64)
     for sweep in range(12):
         for u in rng.permutation(len(cands)):
-            c = cands[u]
-            if current[u]:
-                model.remove(rng, c.wtype[current[u]].tolist())
-            current[u] = sample_words(rng, model, c)
-            model.add(rng, c.wtype[current[u]].tolist())
-            sigma[u] = moves.sites(u, current[u])
+            _blocked_draw(rng, model, moves, cands, current, sigma, u)
         for _ in range(10):
             before = copy.deepcopy([level.tables for level in model._levels()])
             if not moves.step(rng, model, current, sigma):
