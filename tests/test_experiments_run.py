@@ -59,6 +59,10 @@ def _command(config: Path, out: Path) -> list[str]:
     return [sys.executable, "-m", "spcoa_jax", "run", str(config), "--out", str(out), "--json"]
 
 
+_WITH_SIGINT = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                "runpy.run_module('spcoa_jax', run_name='__main__', alter_sys=True)")
+
+
 def _numbers(out: Path) -> dict:
     """(trial, condition) → the line without its wall time."""
     rows = [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines()]
@@ -136,10 +140,11 @@ def test_kill_and_resume_reproduces_the_uninterrupted_run(tiny):
     tmp, config, reference, _ = tiny
     out = tmp / "resumed"
     # a harness that started us in the background (``cmd &`` in a script) left SIGINT ignored,
-    # which the child would inherit, and it would then never see the interrupt
-    proc = subprocess.Popen(_command(config, out), env=_env(tmp), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # which the child would inherit, and it would then never see the interrupt; the child
+    # restores Python's handler itself (a preexec_fn would fork this multithreaded process)
+    command = [sys.executable, "-c", _WITH_SIGINT] + _command(config, out)[3:]
+    proc = subprocess.Popen(command, env=_env(tmp), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
     results = out / "results.jsonl"
     deadline = time.monotonic() + 600
     while not (results.exists() and results.read_text().count("\n") >= 1):
