@@ -41,8 +41,6 @@ from spcoa_jax.rows import run_rows
 from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words
 
 
-
-
 class TrialInput(NamedTuple):
     """Trial t before learning: its teaching data (``teaching.x`` = the truth, replaced by the
     estimated positions), the reference words and the stream of its test run."""
@@ -187,7 +185,7 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
     t = inp.teaching
     metrics = {"ARI_C": float(ari(s.C, jnp.asarray(t.labels), hyper.L, int(t.labels.max()) + 1)),
                "PAR_sentence": heard.par_sentence}
-    theta = s.theta
+    theta = s.theta  # log W cut back to the discovered words by fit
     if model == "spcoa":  # the DPM has no position distributions, hence no i_t and no names
         metrics["ARI_i"] = float(ari(s.i, jnp.asarray(t.places), hyper.K, int(t.places.max()) + 1))
         metrics["PAR_name"] = float(np.mean(place_name_par(theta, t._replace(x=np.asarray(x)),

@@ -405,12 +405,19 @@ def mix_short(log_lf: jnp.ndarray, z: jnp.ndarray, expected: jnp.ndarray, params
               max_range) -> jnp.ndarray:
     """Per-beam log of (1 - z_short)·p_LF + z_short·p_short from the field's per-beam
     ``log_lf``, the readings ``z`` and expected ranges ``expected`` (broadcastable)."""
+    return short_components(log_lf, z, expected, params, max_range)[0]
+
+
+def short_components(log_lf: jnp.ndarray, z: jnp.ndarray, expected: jnp.ndarray,
+                     params: ShortParams, max_range):
+    """(:func:`mix_short`, the log of its short part z_short·p_short(z | z*)); a max-range
+    reading is no short reading: the field's z_max term alone, short part -inf."""
     w = params.z_short
     kept = jnp.log1p(-w) + log_lf
     expected = jnp.where(expected > 0, expected + params.range_bias, 0.0)
-    mixed = jnp.logaddexp(kept, jnp.log(w) + short_log_density(z, expected, params.lambda_short))
-    # a max-range reading is no short reading: the field's z_max term alone
-    return jnp.where(z >= max_range, kept, mixed)
+    log_short = jnp.where(z >= max_range, -jnp.inf,
+                          jnp.log(w) + short_log_density(z, expected, params.lambda_short))
+    return jnp.logaddexp(kept, log_short), log_short
 
 
 class DistanceFilter(NamedTuple):
@@ -445,13 +452,10 @@ class DistanceFilter(NamedTuple):
     def components(self, z: jnp.ndarray, x: jnp.ndarray):
         """Per-beam [M, B] log p(z_b | x) of the mixture and log of its short part,
         log z_short p_short(z_b | z*(x)) (-inf for max-range readings, which are never short)."""
-        sensor, params = self.short.field.sensor, self.short.params
+        sensor = self.short.field.sensor
         expected = self.short.lookup.expected_ranges(sensor, x)
-        log_lf = self.short.field.beam_log_likelihood(z, x)
-        log_p = mix_short(log_lf, z[None], expected, params, sensor.max_range)
-        expected = jnp.where(expected > 0, expected + params.range_bias, 0.0)
-        log_short = jnp.log(params.z_short) + short_log_density(z[None], expected, params.lambda_short)
-        return log_p, jnp.where(z[None] >= sensor.max_range, -jnp.inf, log_short)
+        return short_components(self.short.field.beam_log_likelihood(z, x), z[None], expected,
+                                self.short.params, sensor.max_range)
 
 
 def short_posterior(log_p: jnp.ndarray, log_short: jnp.ndarray, log_w: jnp.ndarray) -> jnp.ndarray:
