@@ -38,6 +38,18 @@ def tiny_fit():
 
 
 def test_chain_matches_enumerated_collapsed_posterior(tiny_fit):
+    _assert_matches_enumeration(tiny_fit)
+
+
+def test_collapsed_sampler_matches_enumerated_collapsed_posterior():
+    # C_t drawn with W, φ, π integrated out: the same stationary distribution
+    with jax.debug_nans(True):
+        r = fit(jax.random.key(5), X, O, TINY, chains=CHAINS, iterations=SWEEPS,
+                sampler="collapsed")
+    _assert_matches_enumeration(r)
+
+
+def _assert_matches_enumeration(result):
     N = X.shape[0]
     states = list(itertools.product(range(2), repeat=N))
     lj = jax.jit(jax.vmap(jax.vmap(lambda C, i: log_joint_collapsed(X, O, C, i, TINY),
@@ -49,7 +61,7 @@ def test_chain_matches_enumerated_collapsed_posterior(tiny_fit):
             key = (_canonical(C), _canonical(i))
             exact[key] = exact.get(key, 0.0) + p[a, b]
     chains = CHAINS
-    s = tiny_fit.state
+    s = result.state
     seen = {}
     for C, i in zip(np.asarray(s.C), np.asarray(s.i)):
         key = (_canonical(C), _canonical(i))

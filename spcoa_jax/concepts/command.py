@@ -14,6 +14,7 @@ import numpy as np
 from kernels.contingency import ari
 from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES, concepts_used, fit, selected_state
+from spcoa_jax.concepts.gibbs import SAMPLERS
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.likelihood import best_word
 from spcoa_jax.concepts.store import save_theta
@@ -38,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--anneal", type=int, default=0, help="sweeps of word-likelihood annealing")
     parser.add_argument("--select", default="joint", choices=SELECTIONS)
+    parser.add_argument("--sampler", default="blocked", choices=SAMPLERS,
+                        help="C_t blocked given W, φ, π (the paper) or collapsed over them")
     parser.add_argument("--word-selection", default="mi", choices=WORD_MODES,
                         help="'mi': weight words by mutual information with place (SpCoA only)")
     parser.add_argument("--top", type=int, default=3, help="top words reported per concept")
@@ -131,10 +134,11 @@ def main(args: argparse.Namespace) -> int:
         x = jnp.asarray(teaching.x)
         if args.model == "dpm":
             r = fit_dpm(key, O, hyper, chains=args.chains, iterations=args.iterations,
-                        select=args.select)
+                        select=args.select, sampler=args.sampler)
         else:
             r = fit(key, x, O, hyper, chains=args.chains, iterations=args.iterations,
-                    anneal=args.anneal, select=args.select, words=args.word_selection)
+                    anneal=args.anneal, select=args.select, words=args.word_selection,
+                    sampler=args.sampler)
         s = selected_state(r)
         labels, places = jnp.asarray(teaching.labels), jnp.asarray(teaching.places)
         ari_C.append(float(ari(s.C, labels, hyper.L, int(labels.max()) + 1)))

@@ -17,8 +17,9 @@ def dpm_hyper(hyper: Hyper) -> Hyper:
 
 
 def fit_dpm(key, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
-            select: str = "joint") -> FitResult:
+            select: str = "joint", sampler: str = "blocked") -> FitResult:
     """Fit the DPM of unigrams to bags of words O [N, V]; positions play no part."""
     O = jnp.asarray(O, jnp.float32)
     x = jnp.zeros((O.shape[0], 2), jnp.float32)
-    return fit(key, x, O, dpm_hyper(hyper), chains=chains, iterations=iterations, select=select)
+    return fit(key, x, O, dpm_hyper(hyper), chains=chains, iterations=iterations, select=select,
+               sampler=sampler)

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.gibbs import GibbsState, run_chain
+from spcoa_jax.concepts.gibbs import SAMPLERS, GibbsState, run_chain, words_bucket
 from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
 from spcoa_jax.concepts.likelihood import log_likelihood
 from spcoa_jax.concepts.words import mi_word_weights
@@ -59,9 +59,10 @@ def vocabulary_bucket(V: int) -> int:
 
 
 def _chain(key, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
-           resample_x: bool, x_sd: float):
+           resample_x: bool, x_sd: float, sampler: str, words_per_utterance: int):
     """One chain's final state and its three selection scores."""
-    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask)
+    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, sampler,
+                  words_per_utterance)
     lj = log_joint_collapsed(s.x, O, s.C, s.i, hyper, word_mask)
     if resample_x:
         lj = lj + log_position_prior(s.x, x, x_sd)
@@ -69,11 +70,12 @@ def _chain(key, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
 
 
 def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: int,
-                resample_x: bool = False, x_sd: float = 0.1):
+                resample_x: bool, x_sd: float, sampler: str):
     """:func:`_chain` for every key, spread over the devices."""
     return run_rows(_chain, keys, chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
                     hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
-                    x_sd=x_sd)
+                    x_sd=x_sd, sampler=sampler,
+                    words_per_utterance=words_bucket(O) if sampler == "collapsed" else 0)
 
 
 def chain_keys(key, chains: int):
@@ -83,10 +85,11 @@ def chain_keys(key, chains: int):
 
 def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
         anneal: int = 0, select: str = "joint", words: str = "all", resample_x: bool = False,
-        x_sd: float = 0.1) -> FitResult:
+        x_sd: float = 0.1, sampler: str = "blocked") -> FitResult:
     """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
     of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
-    mutual information.
+    mutual information. ``sampler`` draws C_t ``"collapsed"`` (W, φ, π integrated out) or
+    ``"blocked"`` (eq. 13 as in the paper); see :mod:`~spcoa_jax.concepts.gibbs`.
 
     ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
     each word by its mutual information with the selected chain's position clusters
@@ -105,6 +108,9 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if select not in SELECTIONS:
         raise SpcoaError(f"unknown chain selection {select!r}; expected one of {SELECTIONS}",
                          key="select")
+    if sampler not in SAMPLERS:
+        raise SpcoaError(f"unknown sampler {sampler!r}; expected one of {SAMPLERS}",
+                         key="sampler")
     if words not in WORD_MODES:
         raise SpcoaError(f"unknown word mode {words!r}; expected one of {WORD_MODES}", key="words")
     x = jnp.asarray(x, jnp.float32)
@@ -122,10 +128,10 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if words == "mi":
         key, k_positions = jax.random.split(key)
         place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), in_vocabulary,
-                            hyper, iterations, anneal, resample_x, x_sd)
+                            hyper, iterations, anneal, resample_x, x_sd, sampler)
         weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
     state, lj, ll, mi = _fit_chains(chain_keys(key, chains), x, O * weights, in_vocabulary, hyper,
-                                    iterations, anneal, resample_x, x_sd)
+                                    iterations, anneal, resample_x, x_sd, sampler)
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
     state = state._replace(theta=state.theta._replace(log_W=state.theta.log_W[..., :V]))
     return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights[:V])

@@ -1,6 +1,21 @@
-"""The blocked Gibbs sweep of Algorithm 1 over one chain: i_t (eq. 12), C_t (eq. 13), then
+"""The Gibbs sweep of Algorithm 1 over one chain: i_t (eq. 12), C_t (eq. 13), then
 Θ = {W, μ, Σ, π, φ} from its conditional (eqs. 15, 17, 18, 20), and optionally x_t (eq. 21).
 Batching over chains is the caller's ``vmap``.
+
+C_t is drawn one of two ways (``sampler``):
+
+* ``"blocked"``: eq. 13 as the paper samples it, every C_t at once given the drawn W, φ, π.
+* ``"collapsed"``: each C_t in turn with W, φ and π integrated out (Dirichlet–multinomial
+  predictives of the other data's counts), then Θ drawn given the new indices as before. This
+  is a partially collapsed Gibbs sampler of the same posterior (C and (W, φ, π) are one block:
+  p(C | i, O) p(W, φ, π | C, i, O)). It mixes faster: the blocked step scores an utterance
+  against a concept through that concept's drawn W_l, which for an empty or small concept is a
+  Dir(β0) draw over the whole vocabulary, so utterances rarely move into it. On SIGVerseV2's
+  lattice words (one trial, 16 chains, 100 sweeps) the best collapsed chain reached a log
+  joint of -1704 (median -1741), the best blocked one -1760 (median -1804; the true labelling:
+  -1711). It costs a sequential pass over the data per sweep, and the better-mixed chains did
+  not raise ARI there (the model's own mode is not the labelling), so the default is the
+  paper's blocked step.
 """
 
 from __future__ import annotations
@@ -10,8 +25,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from kernels.samplers import categorical, gaussian_information, tiny_matmul, tiny_matvec
+from jax.scipy.special import gammaln
+
+from kernels.samplers import (categorical, gaussian_information, tiny_matmul, tiny_matvec,
+                              uniforms)
 from spcoa_jax.concepts.hyper import Hyper, Theta, counts, sample_theta
+
+SAMPLERS = ("collapsed", "blocked")
 
 
 class GibbsState(NamedTuple):
@@ -36,6 +56,61 @@ def log_gaussian_precision(mu, M, x):
         maha = maha + white * white
     log_det = sum(jnp.log(M[:, d, d]) for d in range(D))                   # ½ log det Σ⁻¹
     return -0.5 * maha + log_det[None, :] - 0.5 * D * jnp.log(2.0 * jnp.pi)
+
+
+class SparseWords(NamedTuple):
+    """O [N, V] by rows as its J largest entries: the words of each utterance and their counts
+    (count 0 pads rows with fewer than J distinct words)."""
+
+    index: jax.Array  # [N, J] int32
+    count: jax.Array  # [N, J]
+
+
+def sparse_words(O, J: int) -> SparseWords:
+    count, index = jax.lax.top_k(O, J)
+    return SparseWords(index.astype(jnp.int32), count)
+
+
+def words_bucket(O) -> int:
+    """J for :func:`sparse_words`: the most distinct words in an utterance, rounded up to a
+    power of two (at least 8) so that corpora of similar utterances share one compile."""
+    most = int(jnp.max(jnp.sum(jnp.asarray(O) > 0, axis=1), initial=1))
+    return max(8, 1 << max(most - 1, 0).bit_length())
+
+
+def collapsed_concepts(key, C, i, O, words: SparseWords, hyper: Hyper, word_power=1.0,
+                       word_mask=None):
+    """One pass of C_t ~ p(C_t | C_{-t}, i, O) for t = 1..N in turn, W, φ and π integrated out:
+
+        (n_l + γ/L) · (n_{l,i_t} + α/K) / (n_l + α) · DirMult(O_t | n_{l·} + β0),
+
+    all counts without datum t. A ``lax.scan`` over the data; each step touches only the J
+    words of O_t (``words``), so it costs O(L·J), not O(L·V)."""
+    L, K = hyper.L, hyper.K
+    N = C.shape[0]
+    V = O.shape[1] if word_mask is None else jnp.sum(word_mask)
+    oc = jax.nn.one_hot(C, L, dtype=jnp.float32)
+    n_lv = oc.T @ O
+    gumbel = -jnp.log(-jnp.log(uniforms(key, (N, L))))
+
+    def _step(carry, t):
+        C, n_l, n_lk, n_lv = carry
+        idx, cnt, k, old = words.index[t], words.count[t], i[t], C[t]
+        n_l = n_l.at[old].add(-1.0)
+        n_lk = n_lk.at[old, k].add(-1.0)
+        n_lv = n_lv.at[old, idx].add(-cnt)
+        a = jnp.maximum(n_lv[:, idx], 0.0) + hyper.beta0           # [L, J]
+        A = jnp.maximum(jnp.sum(n_lv, axis=1), 0.0) + V * hyper.beta0
+        log_words = (jnp.sum(gammaln(a + cnt) - gammaln(a), axis=1)
+                     + gammaln(A) - gammaln(A + jnp.sum(cnt)))
+        logits = (jnp.log(n_l + hyper.gamma / L) + jnp.log(n_lk[:, k] + hyper.alpha / K)
+                  - jnp.log(n_l + hyper.alpha) + word_power * log_words)
+        new = jnp.argmax(logits + gumbel[t]).astype(C.dtype)
+        return (C.at[t].set(new), n_l.at[new].add(1.0), n_lk.at[new, k].add(1.0),
+                n_lv.at[new, idx].add(cnt)), None
+
+    start = (C, oc.sum(0), oc.T @ jax.nn.one_hot(i, K, dtype=jnp.float32), n_lv)
+    return jax.lax.scan(_step, start, jnp.arange(N))[0][0]
 
 
 def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask):
@@ -66,34 +141,44 @@ def init_state(key, x, O, hyper: Hyper, word_mask=None) -> GibbsState:
 
 
 def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x: bool = False,
-          x_sd: float = 0.1, word_mask=None) -> GibbsState:
+          x_sd: float = 0.1, word_mask=None, words: SparseWords | None = None) -> GibbsState:
     """One sweep in the paper's order; ``word_power`` < 1 tempers the words' likelihood
     (used only while annealing; 1 is the paper's sampler). With ``resample_x`` the positions
-    are redrawn last (eq. 21, see :func:`resample_positions`) around the teaching positions x."""
+    are redrawn last (eq. 21, see :func:`resample_positions`) around the teaching positions x.
+    With ``words`` (O's sparse rows) C_t is drawn collapsed (:func:`collapsed_concepts`),
+    without, blocked (eq. 13)."""
     k_i, k_C, k_theta, k_x = jax.random.split(key, 4)
     theta = state.theta
     # eq. 12: i_t ∝ N(x_t | μ_k, Σ_k) φ_{C_t, k}
     i = categorical(k_i, log_gaussian_precision(theta.mu, state.precision, state.x)
                     + theta.log_phi[state.C])
-    # eq. 13: C_t ∝ Mult(O_t | W_l) φ_{l, i_t} π_l
-    C = categorical(k_C, word_power * (O @ theta.log_W.T) + theta.log_phi[:, i].T + theta.log_pi)
+    if words is None:  # eq. 13: C_t ∝ Mult(O_t | W_l) φ_{l, i_t} π_l
+        C = categorical(k_C, word_power * (O @ theta.log_W.T) + theta.log_phi[:, i].T
+                        + theta.log_pi)
+    else:
+        C = collapsed_concepts(k_C, state.C, i, O, words, hyper, word_power, word_mask)
     theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power, word_mask)
     positions = (resample_positions(k_x, x, i, theta.mu, M, x_sd) if resample_x else state.x)
     return GibbsState(C, i, theta, positions, M)
 
 
 def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
-              resample_x: bool = False, x_sd: float = 0.1, word_mask=None) -> GibbsState:
+              resample_x: bool = False, x_sd: float = 0.1, word_mask=None,
+              sampler: str = "blocked", words_per_utterance: int = 8) -> GibbsState:
     """A random start followed by ``iterations`` sweeps; the first ``anneal`` of them raise the
     words' likelihood to a power rising linearly to 1, so the early sweeps organise the
-    concepts around positions before the phrase words can lock them in."""
+    concepts around positions before the phrase words can lock them in. ``sampler`` is one of
+    :data:`SAMPLERS`; the collapsed one reads each O_t's ``words_per_utterance`` (J) largest
+    entries, so J must be at least the most distinct words of an utterance
+    (:func:`words_bucket`)."""
     k_init, k_run = jax.random.split(key)
     state = init_state(k_init, x, O, hyper, word_mask)
+    words = sparse_words(O, words_per_utterance) if sampler == "collapsed" else None
     power = jnp.minimum(1.0, (jnp.arange(iterations, dtype=jnp.float32) + 1.0) / max(anneal, 1))
 
     def _step(s, j):
         return sweep(jax.random.fold_in(k_run, j), s, x, O, hyper, power[j], resample_x,
-                     x_sd, word_mask), None
+                     x_sd, word_mask, words), None
 
     state, _ = jax.lax.scan(_step, state, jnp.arange(iterations))
     return state

@@ -68,6 +68,7 @@ class Gibbs:
     iterations: int = 100
     anneal: int = 0
     select: str = "joint"    # chain selection: "joint" | "likelihood" | "mi"
+    sampler: str = "blocked"  # C_t: "blocked" (eq. 13) | "collapsed" (W, φ, π integrated out)
     words: str = "mi"        # SpCoA word weighting: "mi" | "all"
     L: int = 50
     K: int = 50
@@ -121,7 +122,8 @@ class Config:
 _CHOICES = {
     "world.source": SOURCES, "teaching.positions": POSITIONS,
     "speech.methods": METHODS, "gibbs.models": MODELS,
-    "gibbs.select": ("joint", "likelihood", "mi"), "gibbs.words": ("mi", "all"),
+    "gibbs.select": ("joint", "likelihood", "mi"),
+    "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": ("mi", "all"),
     "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
     "mcl.speech_likelihood": ("conditional", "joint"),
 }

@@ -177,10 +177,11 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
                            METHODS.index(method) * len(MODELS) + MODELS.index(model))
     O = np.asarray(heard.segmentation.O, np.float32)
     if model == "dpm":
-        r = fit_dpm(k, O, hyper, chains=g.chains, iterations=g.iterations, select=g.select)
+        r = fit_dpm(k, O, hyper, chains=g.chains, iterations=g.iterations, select=g.select,
+                    sampler=g.sampler)
     else:
         r = fit(k, jnp.asarray(x), O, hyper, chains=g.chains, iterations=g.iterations,
-                anneal=g.anneal, select=g.select, words=g.words)
+                anneal=g.anneal, select=g.select, words=g.words, sampler=g.sampler)
     s = selected_state(r)
     t = inp.teaching
     metrics = {"ARI_C": float(ari(s.C, jnp.asarray(t.labels), hyper.L, int(t.labels.max()) + 1)),
