@@ -159,16 +159,17 @@ def test_injection_config_is_checked(world, stream, model):
 
 
 @pytest.mark.slow
-def test_sigverse_tracks_past_the_unmapped_furniture(sigverse_path):
+@pytest.mark.parametrize("tracking", [False, True])
+def test_sigverse_tracks_past_the_unmapped_furniture(sigverse_path, tracking):
     """SIGVerseV2 steps 1000-1399 from the pseudo-truth at step 999 (close to the truth: the
     teachings 941 and 1,042 around it have 7-8 cm corrections), scored at the seven teaching
     steps only, where the truth is exact. The stretch where the map lacks the faces the sensor
     sees (with the first calibration the plain field drifted 0.62-2.3 m off from teaching 1,240
     on); with the problem's sensor model (beam skipping, tempered scans) the filter stays within
-    0.4 m."""
+    0.4 m, with either setting (global runs' or known-start runs')."""
     from spcoa_jax.localize.problem import data_problem, sensor_model
 
-    problem = data_problem(sigverse_path)
+    problem = data_problem(sigverse_path, tracking=tracking)
     s, a, b = problem.stream, 1000, 1400
     teach = np.sort(problem.teach_steps[(problem.teach_steps >= a) & (problem.teach_steps < b)])
     assert len(teach) == 7

@@ -82,11 +82,11 @@ def _names_of(groups) -> tuple:
 class DatasetSource:
     """A SpCoDataset folder, loaded once: every trial shares its stream and sentences."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, tracking: bool = False):
         from spcoa_jax.world.spcodataset import load_spcodataset
 
         self.data = load_spcodataset(folder)
-        self.problem = data_problem(folder)
+        self.problem = data_problem(folder, tracking=tracking)  # the test run's setting
         self.folder = folder
 
     def trial(self) -> TrialInput:
@@ -129,7 +129,7 @@ def world_trial(source: str, key) -> TrialInput:
 def make_source(config: Config):
     """A callable trial → TrialInput for the config's world or dataset."""
     if config.world.source == "dataset":
-        source = DatasetSource(dataset_folder(config))
+        source = DatasetSource(dataset_folder(config), tracking=not config.mcl.global_start)
         return lambda trial: source.trial()
     return lambda trial: world_trial(config.world.source, trial_key(config, trial))
 

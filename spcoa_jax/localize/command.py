@@ -184,7 +184,8 @@ def main(args: argparse.Namespace) -> int:
         problems = [world_problem(args.world, seed) for seed in range(args.seeds)]
     else:  # one recorded stream: the trials differ only in their keys
         problems = [data_problem(args.data, short_readings=args.short_readings,
-                                 distance_filter=args.distance_filter)] * args.seeds
+                                 distance_filter=args.distance_filter,
+                                 tracking=not args.global_start)] * args.seeds
     batch = stack(problems)
     spoken = None
     if theta is not None:

@@ -45,7 +45,29 @@ the filter to where one scan happens to fit best. Chosen against the exact truth
 steps (as a user of the dataset can), seeds 0-1: mean teaching error 0.281 / 0.258 / 0.242 m
 and teaching EAR 0.867 / 0.917 / 0.911 for weights 1, 1/4, 1/8 (1/8 spread 0.20-0.28 m between
 the seeds); with the earlier calibration and its α divided by 4, 1/4 and 1/16 gave 0.300 and
-0.289 m against 0.327 m for 1."""
+0.289 m against 0.327 m for 1. This is the setting of a run that must find the robot (global
+localization, Experiment I's test runs); one that starts from a known pose uses
+:data:`SIGVERSE_TRACKING`."""
+SIGVERSE_TRACKING = dict(noise_scale=0.5, weight=0.05)
+"""SIGVerseV2 from a known start (``data_problem(tracking=True)``, ``spcoa localize`` without
+``--global``): the calibrated α halved and the scans weighted 1/20, so the odometry holds the
+cloud where scans of unmapped furniture would pull it away. With the setting above, 10,000
+particles make the same 0.30 m error as 1,000 (the model's posterior, not the particle count),
+and at teaching steps 2,379, 4,496 and 5,072 the true pose explains the scan far better than
+the filter's mean (scan log-likelihood ~100 against ~-130): the cloud had been pulled off
+between teachings and the scans alone did not bring it back; larger α makes it worse
+(α x 4: 0.48 m).
+Chosen by tracking error over the whole stream against the pseudo-truth, 1,000 particles, on
+seeds the command does not use (its seeds 0-9 are kept for reporting). α scale x weight,
+seeds 10-13: 1 x 1/4 0.281 m, 0.7 x 0.1 0.249, 0.5 x 0.15 0.346, 0.5 x 0.1 0.262, 0.5 x 0.07
+0.202, 0.5 x 0.05 0.190, 0.5 x 0.035 0.253, 0.35 x 0.1 0.300, 0.25 x 0.1 0.212; seeds 10-19:
+0.5 x 0.05 0.201 (EAR 0.976), 0.4 x 0.06 0.207 (0.976), 0.5 x 0.07 0.223 (0.946), 0.35 x 0.05
+0.226 (0.935). The surface is rough (neighbours differ by 0.1 m): a good point, not a robust
+optimum. ``spcoa localize --data … --seeds 10``: 0.209 m / EAR 0.970 (0.276 / 0.863 with the
+global setting). It is not used for global runs because there it loses more than it gains:
+``--global`` gave 0.94 m (one seed at 3.7 m; median 0.54) / EAR 0.749 against 0.59 m (median
+0.52) / 0.715, and in Experiment I (10 trials) plain MCL 0.730 m against 0.611 and
+concept-aided MCL with lattice words ahead of plain in EAR in only 3 of 10 trials."""
 SIGVERSE_SHORT_LF = dict(z_hit=0.614, z_rand=0.111, z_max=0.276, sigma_hit=0.0355)
 SIGVERSE_SHORT = dict(z_short=0.135, lambda_short=0.051, range_bias=0.15)
 """The likelihood field with short readings (:class:`sensor.ShortReadings`) on SIGVerseV2,
@@ -154,11 +176,12 @@ def world_problem(world: str, seed: int, beam_stride: int = BUILTIN_BEAM_STRIDE)
 
 
 def data_problem(path: str | Path, short_readings: bool = False,
-                 distance_filter: bool = False) -> Problem:
+                 distance_filter: bool = False, tracking: bool = False) -> Problem:
     """The stream of a SpCoDataset folder (SIGVerseV2's; true poses exact at teaching steps),
     weighted by the likelihood field with beam skipping, or with ``short_readings`` by the
     likelihood field with short readings (``SIGVERSE_SHORT``) and no skipping, or with
-    ``distance_filter`` by those behind the distance filter (``SIGVERSE_DISTANCE_FILTER``)."""
+    ``distance_filter`` by those behind the distance filter (``SIGVERSE_DISTANCE_FILTER``).
+    ``tracking``: for runs from the known start pose (:data:`SIGVERSE_TRACKING`)."""
     from spcoa_jax.errors import SpcoaError
     from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
     from spcoa_jax.world.layouts import held_out_sentence
@@ -170,12 +193,14 @@ def data_problem(path: str | Path, short_readings: bool = False,
     names = [data.place_names[label][0] for label in np.asarray(data.labels)]
     spoken = tuple(held_out_sentence(syllables_to_kana(romaji_to_syllables(n))) for n in names)
     sensor = sigverse_fitted_sensor(data.sensor)
+    noise_scale, weight = ((SIGVERSE_TRACKING["noise_scale"], SIGVERSE_TRACKING["weight"])
+                           if tracking else (1.0, SIGVERSE_WEIGHT))
     problem = Problem(data.grid, sensor, likelihood_field_params(**SIGVERSE_LF),
-                      make_noise(*SIGVERSE_NOISE), data.stream, np.asarray(data.teach_steps),
-                      np.ones(data.stream.u.shape[0], bool), spoken,
+                      make_noise(*(noise_scale * a for a in SIGVERSE_NOISE)), data.stream,
+                      np.asarray(data.teach_steps), np.ones(data.stream.u.shape[0], bool), spoken,
                       tuple(jnp.float32(SIGVERSE_BEAM_SKIP[k]) for k in
                             ("skip_distance", "min_explained", "max_skipped")),
-                      jnp.float32(SIGVERSE_WEIGHT))
+                      jnp.float32(weight))
     if not (short_readings or distance_filter):
         return problem
     problem = problem._replace(lf_params=likelihood_field_params(**SIGVERSE_SHORT_LF), beam_skip=None,
