@@ -13,9 +13,10 @@ C_t is drawn one of two ways (``sampler``):
   Dir(β0) draw over the whole vocabulary, so utterances rarely move into it. On SIGVerseV2's
   lattice words (one trial, 16 chains, 100 sweeps) the best collapsed chain reached a log
   joint of -1704 (median -1741), the best blocked one -1760 (median -1804; the true labelling:
-  -1711). It costs a sequential pass over the data per sweep, and the better-mixed chains did
-  not raise ARI there (the model's own mode is not the labelling), so the default is the
-  paper's blocked step.
+  -1711). It costs a sequential pass over the data per sweep (there, 8 chains x 100 sweeps:
+  about 2 s per fit against 0.3 s blocked, CPU, compiled), and the better-mixed chains did not
+  raise ARI (ARI_C of lattice words over trials 0, 3, 6: 0.665 against 0.657; the model's own
+  mode is not the labelling), so the default is the paper's blocked step.
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-
 from jax.scipy.special import gammaln
 
 from kernels.samplers import (categorical, gaussian_information, tiny_matmul, tiny_matvec,
