@@ -31,7 +31,7 @@ from kernels.samplers import (categorical, gaussian_information, tiny_matmul, ti
                               uniforms)
 from spcoa_jax.concepts.hyper import Hyper, Theta, counts, sample_theta
 
-SAMPLERS = ("collapsed", "blocked")
+SAMPLERS = ("blocked", "collapsed")
 
 
 class GibbsState(NamedTuple):

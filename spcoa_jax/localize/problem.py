@@ -86,7 +86,10 @@ beams where the map is open, and there it loses the robot in 3 of 10 seeds (2.8-
 half of it in 2 more: over seeds 0-9 mean error 1.20 m (median 0.49), EAR 0.66, against the
 default's 0.274 m / 0.864. Neither beam skipping on top (0.25-0.36 m on seeds 0, 1, 3, 5-7),
 local injection (augmented MCL, lost on seeds 0, 1, 5, 7) nor a scan weight of 1/8 (seed 7
-still lost) made it reliable."""
+still lost) made it reliable. All of this was measured with the global setting; with
+:data:`SIGVERSE_TRACKING` (what ``spcoa localize --short-readings`` from the known pose now
+uses) seeds 0-9 give 0.274 m / EAR 0.879 (six seeds at 0.17-0.21 m, seeds 3 and 7 at 0.52 and
+0.60), against that setting's 0.209 m / 0.970 with beam skipping."""
 SIGVERSE_DISTANCE_FILTER = 0.5
 """The threshold on P(short | z_b, bel) of :class:`sensor.DistanceFilter` on SIGVerseV2
 (``data_problem(distance_filter=True)``): a beam goes when an unmapped cause is the more probable
@@ -104,7 +107,9 @@ With augmented MCL's local injection it is lost everywhere (threshold 0.3, per-b
 2.71 m; the default with the same injection: 0.40 m / 0.67). The scan weight matters most: at
 threshold 0.3, weights 1/2, 1/4, 1/8 give 1.32, 0.91, 0.31 m (EAR 0.58, 0.70, 0.83); at 1/8
 five seeds are at 0.18-0.19 m and the median is 0.24 m (default 0.276), but seeds 4, 7, 8 drift
-to 0.49-0.63 m (all chosen on seeds 0-9; weights below 1/8 are untried)."""
+to 0.49-0.63 m (all chosen on seeds 0-9). With :data:`SIGVERSE_TRACKING` (weight 1/20, α
+halved; threshold 0.5): 0.649 m / EAR 0.688 over seeds 0-9, five seeds at 0.18-0.23 m and four
+at 0.96-1.44 m."""
 BUILTIN_LF = dict(z_hit=0.9, z_rand=0.1, z_max=0.05, sigma_hit=0.2)
 # MCL weights the built-in worlds' scans by every 4th of their 64 beams: the likelihood field
 # treats beams as independent, and 64 neighbouring beams are not, so the full scan makes the
