@@ -1,4 +1,5 @@
-"""``spcoa bench gibbs``: blocked-Gibbs chain-iterations per second on synthetic data."""
+"""``spcoa bench gibbs``: Gibbs chain-iterations per second on synthetic data (the blocked
+sampler, or ``--sampler collapsed``)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from spcoa_jax.concepts.fit import _fit_chains, chain_keys
+from spcoa_jax.concepts.gibbs import SAMPLERS
 from spcoa_jax.concepts.hyper import Hyper
 
 
@@ -22,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--resample-x", action="store_true",
                         help="include eq. 21's position draw in every sweep")
+    parser.add_argument("--sampler", default="blocked", choices=SAMPLERS,
+                        help="how C_t is drawn (see spcoa_jax/concepts/gibbs.py)")
 
 
 def synthetic(key, N: int, V: int, places: int = 8, words_per_utterance: int = 5):
@@ -43,7 +47,7 @@ def run(args: argparse.Namespace) -> dict:
 
     def run_once():
         jax.block_until_ready(_fit_chains(keys, x, O, None, hyper, args.iterations, 0,
-                                          args.resample_x))
+                                          args.resample_x, 0.1, args.sampler))
 
     t0 = time.perf_counter()
     run_once()
@@ -55,5 +59,5 @@ def run(args: argparse.Namespace) -> dict:
         best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
     return {"chain_iterations_per_s": args.chains * args.iterations / best,
             "seconds": best, "cpu_seconds": cpu, "compile_and_first_run_s": compile_s,
-            "resample_x": args.resample_x, "chains": args.chains,
+            "resample_x": args.resample_x, "sampler": args.sampler, "chains": args.chains,
             "iterations": args.iterations, "N": args.N, "L": args.L, "K": args.K, "V": args.V}
