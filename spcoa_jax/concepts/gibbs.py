@@ -94,22 +94,25 @@ def collapsed_concepts(key, C, i, O, words: SparseWords, hyper: Hyper, word_powe
     gumbel = -jnp.log(-jnp.log(uniforms(key, (N, L))))
 
     def _step(carry, t):
-        C, n_l, n_lk, n_lv = carry
+        C, n_l, n_lk, n_lv, n_lw = carry   # n_lw [L]: word tokens per concept, Σ_v n_lv
         idx, cnt, k, old = words.index[t], words.count[t], i[t], C[t]
+        tokens = jnp.sum(cnt)
         n_l = n_l.at[old].add(-1.0)
         n_lk = n_lk.at[old, k].add(-1.0)
         n_lv = n_lv.at[old, idx].add(-cnt)
+        n_lw = n_lw.at[old].add(-tokens)
         a = jnp.maximum(n_lv[:, idx], 0.0) + hyper.beta0           # [L, J]
-        A = jnp.maximum(jnp.sum(n_lv, axis=1), 0.0) + V * hyper.beta0
+        A = jnp.maximum(n_lw, 0.0) + V * hyper.beta0
         log_words = (jnp.sum(gammaln(a + cnt) - gammaln(a), axis=1)
-                     + gammaln(A) - gammaln(A + jnp.sum(cnt)))
+                     + gammaln(A) - gammaln(A + tokens))
         logits = (jnp.log(n_l + hyper.gamma / L) + jnp.log(n_lk[:, k] + hyper.alpha / K)
                   - jnp.log(n_l + hyper.alpha) + word_power * log_words)
         new = jnp.argmax(logits + gumbel[t]).astype(C.dtype)
         return (C.at[t].set(new), n_l.at[new].add(1.0), n_lk.at[new, k].add(1.0),
-                n_lv.at[new, idx].add(cnt)), None
+                n_lv.at[new, idx].add(cnt), n_lw.at[new].add(tokens)), None
 
-    start = (C, oc.sum(0), oc.T @ jax.nn.one_hot(i, K, dtype=jnp.float32), n_lv)
+    start = (C, oc.sum(0), oc.T @ jax.nn.one_hot(i, K, dtype=jnp.float32), n_lv,
+             n_lv.sum(axis=1))
     return jax.lax.scan(_step, start, jnp.arange(N))[0][0]
 
 
