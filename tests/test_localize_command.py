@@ -81,6 +81,35 @@ def test_localize_command_on_the_dataset_stream(sigverse_path, capsys):
         assert np.isfinite(out[key]) and len(out["per_trial"][key]) == 2
     assert out["steps"] == 6712 and 0.0 <= out["EAR"] <= 1.0
 
+    # --seed-offset shifts the seeds, and the tuning knobs at the setting's own values change
+    # nothing: trial 0 of seeds 1-2 is trial 1 of seeds 0-1
+    assert main(["localize", "--data", str(sigverse_path), "--particles", "50", "--seeds", "2",
+                 "--lag", "5", "--seed-offset", "1", "--scan-weight", "0.05", "--noise-scale", "1",
+                 "--min-explained", "0.7", "--json"]) == 0
+    shifted = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert shifted["seed_offset"] == 1 and shifted["min_explained"] == 0.7
+    for key in ("mean_error_m", "EAR", "smoothed_teaching_error_m"):
+        assert shifted["per_trial"][key][0] == out["per_trial"][key][1]
+
+
+def test_tuned_replaces_one_setting_and_rejects_what_does_not_apply():
+    from spcoa_jax.errors import SpcoaError
+    from spcoa_jax.localize.problem import tuned
+
+    p = _problem(6, 0)
+    assert tuned(p) is p
+    assert float(tuned(p, weight=0.25).weight) == 0.25
+    np.testing.assert_allclose(np.asarray(tuned(p, noise_scale=0.5).noise.alpha), 0.005)
+    with pytest.raises(SpcoaError, match="skips no beams"):
+        tuned(p, min_explained=0.5)
+    skipping = p._replace(beam_skip=(jnp.float32(0.1), jnp.float32(0.7), jnp.float32(1.0)))
+    assert [float(v) for v in tuned(skipping, min_explained=0.4).beam_skip] == pytest.approx([0.1, 0.4, 1.0])
+    for bad in (dict(weight=0.0), dict(noise_scale=-1.0)):
+        with pytest.raises(SpcoaError, match="> 0"):
+            tuned(p, **bad)
+    with pytest.raises(SpcoaError, match=r"\[0, 1\]"):
+        tuned(skipping, min_explained=1.5)
+
 
 def _mirror_room():
     """A bare 2 m x 3 m room, symmetric under the half-turn (x, y, θ) -> (2 - x, 3 - y, θ + π),

@@ -17,7 +17,8 @@ from spcoa_jax.localize.concept_mcl import (SPEECH_EPSILON, ConceptProposal, Utt
 from spcoa_jax.localize.concept_mcl import concept_proposal as concept_proposal_hook
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
-                                        data_problem, sensor_model, stack, world_problem)
+                                        data_problem, sensor_model, stack, tuned,
+                                        world_problem)
 from spcoa_jax.localize.sensor import likelihood_field_params
 from spcoa_jax.metrics import ear, localization_error
 
@@ -30,6 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start from particles uniform over free space (global localization)")
     parser.add_argument("--particles", type=int, default=1000, help="M (default 1000, as in the paper)")
     parser.add_argument("--seeds", type=int, default=1, help="independent trials (default 1)")
+    parser.add_argument("--seed-offset", type=int, default=0,
+                        help="first seed (explore settings on seeds apart from the reported ones)")
     parser.add_argument("--lag", type=int, default=100, help="fixed-lag smoother lag (default 100)")
     parser.add_argument("--short-readings", action="store_true",
                         help="with --data: weight scans by the likelihood field with short "
@@ -70,6 +73,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline", action="store_true",
                         help="with --concepts: also run plain MCL with the same keys and report "
                         "it under 'plain'")
+    parser.add_argument("--scan-weight", type=float, metavar="W",
+                        help="weight of a scan's log-likelihood instead of the setting's "
+                        "(SIGVerseV2: 1/20 from the known pose, 1/4 with --global; built-in: 1)")
+    parser.add_argument("--noise-scale", type=float, metavar="S",
+                        help="multiply the setting's odometry noise α1..α4 by S")
+    parser.add_argument("--min-explained", type=float, metavar="F",
+                        help="with --data: beam skipping's threshold (skip a beam that fewer than "
+                        "this fraction of the particles explain; default 0.7)")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
@@ -158,7 +169,8 @@ def summarize(err, err_smoothed, valid, teach_steps) -> dict:
 
 def main(args: argparse.Namespace) -> int:
     root = jax.random.key(0)
-    keys = jax.vmap(lambda s: jax.random.fold_in(root, s))(jnp.arange(args.seeds))
+    seeds = range(args.seed_offset, args.seed_offset + args.seeds)
+    keys = jax.vmap(lambda s: jax.random.fold_in(root, s))(jnp.arange(seeds.start, seeds.stop))
     config = MCLConfig(resampler=args.resampler, ess_threshold=args.ess_threshold, lag=args.lag,
                        inject=args.inject)
     if not 0.0 <= args.speech_epsilon < 1.0:
@@ -179,14 +191,17 @@ def main(args: argparse.Namespace) -> int:
         theta, vocab, _, meta = load_theta(args.concepts)
         word_weights = meta.get("word_weights")
     if args.world and args.test_run:
-        problems = [world_test_problem(args.world, args.world_seed, trial) for trial in range(args.seeds)]
+        problems = [world_test_problem(args.world, args.world_seed, trial) for trial in seeds]
     elif args.world:
-        problems = [world_problem(args.world, seed) for seed in range(args.seeds)]
+        problems = [world_problem(args.world, seed) for seed in seeds]
     else:  # one recorded stream: the trials differ only in their keys
         problems = [data_problem(args.data, short_readings=args.short_readings,
                                  distance_filter=args.distance_filter,
                                  tracking=not args.global_start)] * args.seeds
-    batch = stack(problems)
+    knobs = dict(scan_weight=args.scan_weight, noise_scale=args.noise_scale,
+                 min_explained=args.min_explained)
+    batch = stack([tuned(p, weight=args.scan_weight, noise_scale=args.noise_scale,
+                         min_explained=args.min_explained) for p in problems])
     spoken = None
     if theta is not None:
         steps = batch.valid.shape[1]
@@ -200,6 +215,8 @@ def main(args: argparse.Namespace) -> int:
               "inject": args.inject, "concept_proposal": args.concept_proposal,
               "speech_likelihood": args.speech_likelihood, "speech_epsilon": args.speech_epsilon,
               "test_run": bool(args.world and args.test_run), "concepts": args.concepts,
+              "seed_offset": args.seed_offset,
+              **{k: v for k, v in knobs.items() if v is not None},
               **summarize(err, err_s, batch.valid, batch.teach_steps)}
     if theta is not None and args.baseline:
         # the same keys: plain and concept-aided MCL see the same motion and resampling draws

@@ -58,14 +58,15 @@ the filter's mean (scan log-likelihood ~100 against ~-130): the cloud had been p
 between teachings and the scans alone did not bring it back; larger α makes it worse
 (α x 4: 0.48 m).
 Chosen by tracking error over the whole stream against the pseudo-truth, 1,000 particles, on
-seeds the command does not use (its seeds 0-9 are kept for reporting). α scale x weight,
+the keys ``jax.random.key(10..19)`` ("seeds 10-19" below), which the command does not use (its
+seed s is ``fold_in(key(0), s)``; seeds 0-9 are kept for reporting). α scale x weight,
 seeds 10-13: 1 x 1/4 0.281 m, 0.7 x 0.1 0.249, 0.5 x 0.15 0.346, 0.5 x 0.1 0.262, 0.5 x 0.07
 0.202, 0.5 x 0.05 0.190, 0.5 x 0.035 0.253, 0.35 x 0.1 0.300, 0.25 x 0.1 0.212; seeds 10-19:
 0.5 x 0.05 0.201 (EAR 0.976), 0.4 x 0.06 0.207 (0.976), 0.5 x 0.07 0.223 (0.946), 0.35 x 0.05
 0.226 (0.935). The surface is rough (neighbours differ by 0.1 m): a good point, not a robust
 optimum. ``spcoa localize --data … --seeds 10``: 0.209 m / EAR 0.970 (0.276 / 0.863 with the
-global setting). It is not used for global runs because there it loses more than it gains:
-``--global`` gave 0.94 m (one seed at 3.7 m; median 0.54) / EAR 0.749 against 0.59 m (median
+global setting); with ``--seed-offset 10`` 0.194 m / 0.979. It is not used for global runs
+because there it loses more than it gains: ``--global`` gave 0.94 m (one seed at 3.7 m; median 0.54) / EAR 0.749 against 0.59 m (median
 0.52) / 0.715, and in Experiment I (10 trials) plain MCL 0.730 m against 0.611 and
 concept-aided MCL with lattice words ahead of plain in EAR in only 3 of 10 trials."""
 SIGVERSE_SHORT_LF = dict(z_hit=0.614, z_rand=0.111, z_max=0.276, sigma_hit=0.0355)
@@ -213,6 +214,33 @@ def data_problem(path: str | Path, short_readings: bool = False,
                                ranges=range_lookup(data.grid, sensor))
     if distance_filter:
         problem = problem._replace(distance_filter=jnp.float32(SIGVERSE_DISTANCE_FILTER))
+    return problem
+
+
+def tuned(problem: Problem, *, weight: float | None = None, noise_scale: float | None = None,
+          min_explained: float | None = None) -> Problem:
+    """``problem`` with its scan weight (:class:`sensor.Tempered`), its odometry noise α scaled by
+    ``noise_scale``, or beam skipping's ``min_explained`` replaced (None keeps a setting): the
+    knobs of ``spcoa localize --scan-weight / --noise-scale / --min-explained``, for exploring
+    a dataset's setting on seeds apart from the reported ones."""
+    from spcoa_jax.errors import SpcoaError
+
+    if weight is not None:
+        if not weight > 0:
+            raise SpcoaError(f"a scan weight must be > 0, got {weight}", key="scan_weight")
+        problem = problem._replace(weight=jnp.float32(weight))
+    if noise_scale is not None:
+        if not noise_scale > 0:
+            raise SpcoaError(f"a noise scale must be > 0, got {noise_scale}", key="noise_scale")
+        problem = problem._replace(noise=OdometryNoise(problem.noise.alpha * noise_scale))
+    if min_explained is not None:
+        if problem.beam_skip is None:
+            raise SpcoaError("min_explained is beam skipping's; this problem skips no beams "
+                             "(a built-in world, or short readings)", key="min_explained")
+        if not 0.0 <= min_explained <= 1.0:
+            raise SpcoaError(f"min_explained must be in [0, 1], got {min_explained}", key="min_explained")
+        skip_distance, _, max_skipped = problem.beam_skip
+        problem = problem._replace(beam_skip=(skip_distance, jnp.float32(min_explained), max_skipped))
     return problem
 
 
