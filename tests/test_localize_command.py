@@ -57,6 +57,8 @@ def test_summary_ignores_padding_and_averages_trials():
     assert np.isclose(out["EAR"], (1.0 + 1 / 3) / 2)
     assert np.isclose(out["filtered_teaching_error_m"], (0.1 + 0.8) / 2)
     assert np.isclose(out["smoothed_teaching_error_m"], (0.05 + 0.4) / 2)
+    assert np.isclose(out["smoothed_mean_error_m"], (0.075 + 0.3) / 2)
+    assert np.isclose(out["smoothed_EAR"], 1.0)
     assert out["steps"] == 3 and out["trials"] == 2
 
 

@@ -154,6 +154,10 @@ def summarize(err, err_smoothed, valid, teach_steps) -> dict:
     per_trial = {
         "mean_error_m": [float(e[v].mean()) for e, v in zip(err, valid)],
         "EAR": [float(ear(e[v])) for e, v in zip(err, valid)],
+        # the fixed-lag smoothed trajectory (each step seen ``lag`` steps later; the last ``lag``
+        # steps with what data remained): an offline estimate, not the filter's e_t
+        "smoothed_mean_error_m": [float(e[v].mean()) for e, v in zip(err_smoothed, valid)],
+        "smoothed_EAR": [float(ear(e[v])) for e, v in zip(err_smoothed, valid)],
         "filtered_teaching_error_m": [float(e[t].mean()) for e, t in zip(err, teach_steps)],
         "smoothed_teaching_error_m": [float(e[t].mean()) for e, t in zip(err_smoothed, teach_steps)],
         # at teaching steps a dataset's truth is exact (SIGVerseV2's is interpolated elsewhere)
