@@ -100,13 +100,13 @@ def test_tuned_replaces_one_setting_and_rejects_what_does_not_apply():
 
     p = _problem(6, 0)
     assert tuned(p) is p
-    assert float(tuned(p, weight=0.25).weight) == 0.25
+    assert float(tuned(p, scan_weight=0.25).weight) == 0.25
     np.testing.assert_allclose(np.asarray(tuned(p, noise_scale=0.5).noise.alpha), 0.005)
     with pytest.raises(SpcoaError, match="skips no beams"):
         tuned(p, min_explained=0.5)
     skipping = p._replace(beam_skip=(jnp.float32(0.1), jnp.float32(0.7), jnp.float32(1.0)))
     assert [float(v) for v in tuned(skipping, min_explained=0.4).beam_skip] == pytest.approx([0.1, 0.4, 1.0])
-    for bad in (dict(weight=0.0), dict(noise_scale=-1.0)):
+    for bad in (dict(scan_weight=0.0), dict(noise_scale=-1.0)):
         with pytest.raises(SpcoaError, match="> 0"):
             tuned(p, **bad)
     with pytest.raises(SpcoaError, match=r"\[0, 1\]"):

@@ -204,8 +204,7 @@ def main(args: argparse.Namespace) -> int:
                                  tracking=not args.global_start)] * args.seeds
     knobs = dict(scan_weight=args.scan_weight, noise_scale=args.noise_scale,
                  min_explained=args.min_explained)
-    batch = stack([tuned(p, weight=args.scan_weight, noise_scale=args.noise_scale,
-                         min_explained=args.min_explained) for p in problems])
+    batch = stack([tuned(p, **knobs) for p in problems])
     spoken = None
     if theta is not None:
         steps = batch.valid.shape[1]

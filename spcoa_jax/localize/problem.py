@@ -66,9 +66,10 @@ seeds 10-13: 1 x 1/4 0.281 m, 0.7 x 0.1 0.249, 0.5 x 0.15 0.346, 0.5 x 0.1 0.262
 0.226 (0.935). The surface is rough (neighbours differ by 0.1 m): a good point, not a robust
 optimum. ``spcoa localize --data … --seeds 10``: 0.209 m / EAR 0.970 (0.276 / 0.863 with the
 global setting); with ``--seed-offset 10`` 0.194 m / 0.979. It is not used for global runs
-because there it loses more than it gains: ``--global`` gave 0.94 m (one seed at 3.7 m; median 0.54) / EAR 0.749 against 0.59 m (median
-0.52) / 0.715, and in Experiment I (10 trials) plain MCL 0.730 m against 0.611 and
-concept-aided MCL with lattice words ahead of plain in EAR in only 3 of 10 trials."""
+because there it loses more than it gains: ``--global`` gave 0.94 m (one seed at 3.7 m; median
+0.54) / EAR 0.749 against 0.59 m (median 0.52) / 0.715, and in Experiment I (10 trials) plain
+MCL 0.730 m against 0.611 and concept-aided MCL with lattice words ahead of plain in EAR in only
+3 of 10 trials."""
 SIGVERSE_SHORT_LF = dict(z_hit=0.614, z_rand=0.111, z_max=0.276, sigma_hit=0.0355)
 SIGVERSE_SHORT = dict(z_short=0.135, lambda_short=0.051, range_bias=0.15)
 """The likelihood field with short readings (:class:`sensor.ShortReadings`) on SIGVerseV2,
@@ -217,18 +218,18 @@ def data_problem(path: str | Path, short_readings: bool = False,
     return problem
 
 
-def tuned(problem: Problem, *, weight: float | None = None, noise_scale: float | None = None,
-          min_explained: float | None = None) -> Problem:
+def tuned(problem: Problem, *, scan_weight: float | None = None,
+          noise_scale: float | None = None, min_explained: float | None = None) -> Problem:
     """``problem`` with its scan weight (:class:`sensor.Tempered`), its odometry noise α scaled by
     ``noise_scale``, or beam skipping's ``min_explained`` replaced (None keeps a setting): the
     knobs of ``spcoa localize --scan-weight / --noise-scale / --min-explained``, for exploring
     a dataset's setting on seeds apart from the reported ones."""
     from spcoa_jax.errors import SpcoaError
 
-    if weight is not None:
-        if not weight > 0:
-            raise SpcoaError(f"a scan weight must be > 0, got {weight}", key="scan_weight")
-        problem = problem._replace(weight=jnp.float32(weight))
+    if scan_weight is not None:
+        if not scan_weight > 0:
+            raise SpcoaError(f"a scan weight must be > 0, got {scan_weight}", key="scan_weight")
+        problem = problem._replace(weight=jnp.float32(scan_weight))
     if noise_scale is not None:
         if not noise_scale > 0:
             raise SpcoaError(f"a noise scale must be > 0, got {noise_scale}", key="noise_scale")
