@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from spcoa_jax.concepts.fit import _fit_chains, chain_keys
-from spcoa_jax.concepts.gibbs import SAMPLERS
+from spcoa_jax.concepts.gibbs import SAMPLERS, X_SD
 from spcoa_jax.concepts.hyper import Hyper
 
 
@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> dict:
 
     def run_once():
         jax.block_until_ready(_fit_chains(keys, x, O, None, hyper, args.iterations, 0,
-                                          args.resample_x, 0.1, args.sampler))
+                                          args.resample_x, X_SD, args.sampler))
 
     t0 = time.perf_counter()
     run_once()

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.gibbs import SAMPLERS, GibbsState, run_chain, words_bucket
+from spcoa_jax.concepts.gibbs import SAMPLERS, X_SD, GibbsState, run_chain, words_bucket
 from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
 from spcoa_jax.concepts.likelihood import log_likelihood
 from spcoa_jax.concepts.words import mi_word_weights
@@ -85,7 +85,7 @@ def chain_keys(key, chains: int):
 
 def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
         anneal: int = 0, select: str = "joint", words: str = "all", resample_x: bool = False,
-        x_sd: float = 0.1, sampler: str = "blocked") -> FitResult:
+        x_sd: float = X_SD, sampler: str = "blocked") -> FitResult:
     """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
     of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
     mutual information. ``sampler`` draws C_t ``"collapsed"`` (W, φ, π integrated out) or

@@ -32,6 +32,8 @@ from kernels.samplers import (categorical, gaussian_information, tiny_matmul, ti
 from spcoa_jax.concepts.hyper import Hyper, Theta, counts, sample_theta
 
 SAMPLERS = ("blocked", "collapsed")
+X_SD = 0.1
+"""Default sd (m) of eq. 21's prior N(x_t | x̂_t, x_sd² I) around the estimated positions."""
 
 
 class GibbsState(NamedTuple):
@@ -144,7 +146,7 @@ def init_state(key, x, O, hyper: Hyper, word_mask=None) -> GibbsState:
 
 
 def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x: bool = False,
-          x_sd: float = 0.1, word_mask=None, words: SparseWords | None = None) -> GibbsState:
+          x_sd: float = X_SD, word_mask=None, words: SparseWords | None = None) -> GibbsState:
     """One sweep in the paper's order; ``word_power`` < 1 tempers the words' likelihood
     (used only while annealing; 1 is the paper's sampler). With ``resample_x`` the positions
     are redrawn last (eq. 21, see :func:`resample_positions`) around the teaching positions x.
@@ -166,7 +168,7 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
 
 
 def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
-              resample_x: bool = False, x_sd: float = 0.1, word_mask=None,
+              resample_x: bool = False, x_sd: float = X_SD, word_mask=None,
               sampler: str = "blocked", words_per_utterance: int = 8) -> GibbsState:
     """A random start followed by ``iterations`` sweeps; the first ``anneal`` of them raise the
     words' likelihood to a power rising linearly to 1, so the early sweeps organise the

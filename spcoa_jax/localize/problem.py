@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.motion import OdometryNoise, make_noise
 from spcoa_jax.localize.sensor import (DistanceFilter, LikelihoodFieldParams, RangeLookup,
                                        RangeSensor, ShortParams, ShortReadings, Tempered, beam_skip,
@@ -189,7 +190,6 @@ def data_problem(path: str | Path, short_readings: bool = False,
     likelihood field with short readings (``SIGVERSE_SHORT``) and no skipping, or with
     ``distance_filter`` by those behind the distance filter (``SIGVERSE_DISTANCE_FILTER``).
     ``tracking``: for runs from the known start pose (:data:`SIGVERSE_TRACKING`)."""
-    from spcoa_jax.errors import SpcoaError
     from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
     from spcoa_jax.world.layouts import held_out_sentence
     from spcoa_jax.world.spcodataset import load_spcodataset
@@ -224,8 +224,6 @@ def tuned(problem: Problem, *, scan_weight: float | None = None,
     ``noise_scale``, or beam skipping's ``min_explained`` replaced (None keeps a setting): the
     knobs of ``spcoa localize --scan-weight / --noise-scale / --min-explained``, for exploring
     a dataset's setting on seeds apart from the reported ones."""
-    from spcoa_jax.errors import SpcoaError
-
     if scan_weight is not None:
         if not scan_weight > 0:
             raise SpcoaError(f"a scan weight must be > 0, got {scan_weight}", key="scan_weight")
