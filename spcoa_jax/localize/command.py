@@ -16,7 +16,8 @@ from spcoa_jax.localize.concept_mcl import (SPEECH_EPSILON, ConceptProposal, Utt
                                             concept_log_likelihood, speech_evidence, utterances)
 from spcoa_jax.localize.concept_mcl import concept_proposal as concept_proposal_hook
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
+from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, SIGVERSE_BEAM_SKIP,
+                                        SIGVERSE_TRACKING, SIGVERSE_WEIGHT, Problem, arrays_only,
                                         data_problem, sensor_model, stack, tuned,
                                         world_problem)
 from spcoa_jax.localize.sensor import likelihood_field_params
@@ -75,12 +76,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "it under 'plain'")
     parser.add_argument("--scan-weight", type=float, metavar="W",
                         help="weight of a scan's log-likelihood instead of the setting's "
-                        "(SIGVerseV2: 1/20 from the known pose, 1/4 with --global; built-in: 1)")
+                        f"(SIGVerseV2: {SIGVERSE_TRACKING['weight']:g} from the known pose, "
+                        f"{SIGVERSE_WEIGHT:g} with --global; built-in: 1)")
     parser.add_argument("--noise-scale", type=float, metavar="S",
                         help="multiply the setting's odometry noise α1..α4 by S")
     parser.add_argument("--min-explained", type=float, metavar="F",
                         help="with --data: beam skipping's threshold (skip a beam that fewer than "
-                        "this fraction of the particles explain; default 0.7)")
+                        "this fraction of the particles explain; default "
+                        f"{SIGVERSE_BEAM_SKIP['min_explained']:g})")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
