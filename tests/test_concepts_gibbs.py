@@ -216,3 +216,17 @@ def test_resample_x_chain_matches_quadrature_of_the_position_posterior():
 def test_bad_x_sd_is_rejected():
     with pytest.raises(SpcoaError, match="x_sd"):
         fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, resample_x=True, x_sd=0.0)
+
+
+def test_collapsed_pass_without_words_is_the_pass_over_empty_bags():
+    # J = 0 (fit's positions-only stage) leaves the word term out; with empty bags it is 0
+    from spcoa_jax.concepts.gibbs import collapsed_concepts, sparse_words, words_bucket
+
+    empty = jnp.zeros_like(O)
+    assert words_bucket(empty) == 0 and words_bucket(O) == 8
+    C0, i = jnp.array([0, 1, 0, 1]), jnp.array([1, 1, 0, 0])
+    passes = [jax.jit(jax.vmap(lambda k: collapsed_concepts(k, C0, i, empty,
+                                                            sparse_words(empty, J), TINY)))
+              for J in (0, O.shape[1])]
+    keys = jax.random.split(jax.random.key(3), 64)
+    np.testing.assert_array_equal(passes[0](keys), passes[1](keys))

@@ -8,15 +8,18 @@ C_t is drawn one of two ways (``sampler``):
 * ``"collapsed"``: each C_t in turn with W, φ and π integrated out (Dirichlet–multinomial
   predictives of the other data's counts), then Θ drawn given the new indices as before. This
   is a partially collapsed Gibbs sampler of the same posterior (C and (W, φ, π) are one block:
-  p(C | i, O) p(W, φ, π | C, i, O)). It mixes faster: the blocked step scores an utterance
-  against a concept through that concept's drawn W_l, which for an empty or small concept is a
-  Dir(β0) draw over the whole vocabulary, so utterances rarely move into it. On SIGVerseV2's
+  p(C | i, O) p(W, φ, π | C, i, O)); as no step of it reads W, the sweeps skip W's L·V gamma
+  variates and :func:`run_chain` draws W once, given the final indices. It mixes faster: the
+  blocked step scores an utterance against a concept through that concept's drawn W_l, which
+  for an empty or small concept is a Dir(β0) draw over the whole vocabulary, so utterances
+  rarely move into it. On SIGVerseV2's
   lattice words (one trial, 16 chains, 100 sweeps) the best collapsed chain reached a log
   joint of -1704 (median -1741), the best blocked one -1760 (median -1804; the true labelling:
-  -1711). It costs a sequential pass over the data per sweep (there, 8 chains x 100 sweeps:
-  about 2 s per fit against 0.3 s blocked, CPU, compiled), and the better-mixed chains did not
-  raise ARI (ARI_C of lattice words over trials 0, 3, 6: 0.665 against 0.657; the model's own
-  mode is not the labelling), so the default is the paper's blocked step.
+  -1711). It costs a sequential pass over the data per sweep (``spcoa bench gibbs``, 1,000
+  chains: about 1,200 chain-sweeps/s against the blocked step's 2,500, CPU), and with few
+  chains the better-mixed chains did not raise ARI (ARI_C of lattice words over trials 0, 3,
+  6, 8-16 chains: 0.665 against 0.657); with 64 chains they do, at several times the cost of
+  Experiment I's 8 blocked chains (README), so the default stays the paper's blocked step.
 """
 
 from __future__ import annotations
@@ -25,10 +28,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.special import gammaln
 
 from kernels.samplers import (categorical, gaussian_information, tiny_matmul, tiny_matvec,
                               uniforms)
+from kernels.special import lgamma_positive
 from spcoa_jax.concepts.hyper import Hyper, Theta, counts, sample_theta
 
 SAMPLERS = ("blocked", "collapsed")
@@ -69,15 +72,18 @@ class SparseWords(NamedTuple):
 
 
 def sparse_words(O, J: int) -> SparseWords:
+    if J == 0:
+        return SparseWords(jnp.zeros((O.shape[0], 0), jnp.int32), jnp.zeros((O.shape[0], 0)))
     count, index = jax.lax.top_k(O, J)
     return SparseWords(index.astype(jnp.int32), count)
 
 
 def words_bucket(O) -> int:
     """J for :func:`sparse_words`: the most distinct words in an utterance, rounded up to a
-    power of two (at least 8) so that corpora of similar utterances share one compile."""
-    most = int(jnp.max(jnp.sum(jnp.asarray(O) > 0, axis=1), initial=1))
-    return max(8, 1 << max(most - 1, 0).bit_length())
+    power of two (at least 8) so that corpora of similar utterances share one compile; 0 for
+    an O without words (the positions-only stage of ``fit(..., words="mi")``)."""
+    most = int(jnp.max(jnp.sum(jnp.asarray(O) > 0, axis=1), initial=0))
+    return 0 if most == 0 else max(8, 1 << max(most - 1, 0).bit_length())
 
 
 def collapsed_concepts(key, C, i, O, words: SparseWords, hyper: Hyper, word_power=1.0,
@@ -87,40 +93,53 @@ def collapsed_concepts(key, C, i, O, words: SparseWords, hyper: Hyper, word_powe
         (n_l + γ/L) · (n_{l,i_t} + α/K) / (n_l + α) · DirMult(O_t | n_{l·} + β0),
 
     all counts without datum t. A ``lax.scan`` over the data; each step touches only the J
-    words of O_t (``words``), so it costs O(L·J), not O(L·V)."""
+    words of O_t (``words``), so it costs O(L·J), not O(L·V). The word counts are kept
+    word-major, n_vl [V, L], and a step reads and writes O_t's J rows with dynamic slices: with
+    an [L, V] table the batched gathers and scatters of its columns, not the arithmetic, set a
+    step's time (on XLA:CPU). Then the Dirichlet–multinomial's 2·L·J log-gammas do, and
+    :func:`~kernels.special.lgamma_positive` halves it against ``gammaln``. With J = 0 (no
+    words) the word term is left out."""
     L, K = hyper.L, hyper.K
-    N = C.shape[0]
+    N, J = words.index.shape
     V = O.shape[1] if word_mask is None else jnp.sum(word_mask)
     oc = jax.nn.one_hot(C, L, dtype=jnp.float32)
-    n_lv = oc.T @ O
+    tokens = jnp.sum(words.count, axis=1)
     gumbel = -jnp.log(-jnp.log(uniforms(key, (N, L))))
 
     def _step(carry, t):
-        C, n_l, n_lk, n_lv, n_lw = carry   # n_lw [L]: word tokens per concept, Σ_v n_lv
-        idx, cnt, k, old = words.index[t], words.count[t], i[t], C[t]
-        tokens = jnp.sum(cnt)
-        n_l = n_l.at[old].add(-1.0)
-        n_lk = n_lk.at[old, k].add(-1.0)
-        n_lv = n_lv.at[old, idx].add(-cnt)
-        n_lw = n_lw.at[old].add(-tokens)
-        a = jnp.maximum(n_lv[:, idx], 0.0) + hyper.beta0           # [L, J]
-        A = jnp.maximum(n_lw, 0.0) + V * hyper.beta0
-        log_words = (jnp.sum(gammaln(a + cnt) - gammaln(a), axis=1)
-                     + gammaln(A) - gammaln(A + tokens))
-        logits = (jnp.log(n_l + hyper.gamma / L) + jnp.log(n_lk[:, k] + hyper.alpha / K)
-                  - jnp.log(n_l + hyper.alpha) + word_power * log_words)
-        new = jnp.argmax(logits + gumbel[t]).astype(C.dtype)
-        return (C.at[t].set(new), n_l.at[new].add(1.0), n_lk.at[new, k].add(1.0),
-                n_lv.at[new, idx].add(cnt), n_lw.at[new].add(tokens)), None
+        C, n_l, n_kl, n_vl, n_lw = carry   # n_lw [L]: word tokens per concept, Σ_v n_vl
+        k, c_old = i[t], C[t]
+        old = jax.nn.one_hot(c_old, L, dtype=jnp.float32)
+        n_l, n_lw = n_l - old, n_lw - tokens[t] * old
+        logits = (jnp.log(n_l + hyper.gamma / L) + jnp.log(n_kl[k] - old + hyper.alpha / K)
+                  - jnp.log(n_l + hyper.alpha))
+        if J:
+            idx, cnt = words.index[t], words.count[t][:, None]
+            rows = jnp.stack([jax.lax.dynamic_index_in_dim(n_vl, idx[j], keepdims=False)
+                              for j in range(J)]) - cnt * old                # [J, L]
+            a = jnp.maximum(rows, 0.0) + hyper.beta0
+            A = jnp.maximum(n_lw, 0.0) + V * hyper.beta0
+            logits = logits + word_power * (
+                jnp.sum(lgamma_positive(a + cnt) - lgamma_positive(a), axis=0)
+                + lgamma_positive(A) - lgamma_positive(A + tokens[t]))
+        c_new = jnp.argmax(logits + gumbel[t]).astype(C.dtype)
+        new = jax.nn.one_hot(c_new, L, dtype=jnp.float32)
+        if J:
+            rows = rows + cnt * new
+            for j in range(J):
+                n_vl = jax.lax.dynamic_update_index_in_dim(n_vl, rows[j], idx[j], 0)
+        n_kl = n_kl.at[k, c_old].add(-1.0).at[k, c_new].add(1.0)
+        return (C.at[t].set(c_new), n_l + new, n_kl, n_vl, n_lw + tokens[t] * new), None
 
-    start = (C, oc.sum(0), oc.T @ jax.nn.one_hot(i, K, dtype=jnp.float32), n_lv,
-             n_lv.sum(axis=1))
+    n_vl = O.T @ oc
+    start = (C, oc.sum(0), jax.nn.one_hot(i, K, dtype=jnp.float32).T @ oc, n_vl,
+             n_vl.sum(axis=0))
     return jax.lax.scan(_step, start, jnp.arange(N))[0][0]
 
 
-def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask):
+def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask, words=True):
     c = counts(x, O, C, i, hyper.L, hyper.K)
-    return sample_theta(key, c._replace(n_lv=word_power * c.n_lv), hyper, word_mask)
+    return sample_theta(key, c._replace(n_lv=word_power * c.n_lv), hyper, word_mask, words)
 
 
 def resample_positions(key, x_hat, i, mu, M, x_sd: float):
@@ -160,9 +179,12 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
     if words is None:  # eq. 13: C_t ∝ Mult(O_t | W_l) φ_{l, i_t} π_l
         C = categorical(k_C, word_power * (O @ theta.log_W.T) + theta.log_phi[:, i].T
                         + theta.log_pi)
-    else:
+        theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power, word_mask)
+    else:  # no step of the collapsed sweep reads W: it is drawn once, by run_chain
         C = collapsed_concepts(k_C, state.C, i, O, words, hyper, word_power, word_mask)
-    theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power, word_mask)
+        theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power, word_mask,
+                                        words=False)
+        theta = theta._replace(log_W=state.theta.log_W)
     positions = (resample_positions(k_x, x, i, theta.mu, M, x_sd) if resample_x else state.x)
     return GibbsState(C, i, theta, positions, M)
 
@@ -186,4 +208,8 @@ def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
                      x_sd, word_mask, words), None
 
     state, _ = jax.lax.scan(_step, state, jnp.arange(iterations))
+    if sampler == "collapsed":  # its sweeps leave W as drawn at the start: draw it given C, i
+        theta, M = _theta_given_indices(jax.random.fold_in(k_run, iterations), state.x, O,
+                                        state.C, state.i, hyper, power[-1], word_mask)
+        state = state._replace(theta=theta, precision=M)
     return state

@@ -126,26 +126,32 @@ def log_joint_collapsed(x, O, C, i, hyper: Hyper, word_mask=None):
             + _log_niw_evidence(c, hyper))
 
 
-def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None):
+def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = True):
     """Θ ~ p(Θ | x, O, C, i): eqs. 15 (W), 17 (μ, Σ), 18 (π), 20 (φ) — exact draws of every
     block, with zero counts a draw from the prior. With ``word_mask [V]``, W_l ~ Dir(β0 + n_l)
     over the masked-in words only; the others get log W = ``ABSENT_LOG_W``.
 
     Returns (Θ, M) with M [K, D, D] the upper-triangular precision factors, Σ_k⁻¹ = M_k M_kᵀ,
     that eq. 12 of the next sweep evaluates the position densities with. Given C and i the
-    blocks are independent, so all gamma variates of W, φ and π come from one call.
+    blocks are independent, so all gamma variates of W, φ and π come from one call. With
+    ``words=False`` W is not drawn (Θ's log W is empty, [L, 0]): the collapsed sweep, which
+    never reads W, skips its L·V gamma variates.
     """
     L, K = hyper.L, hyper.K
-    V = c.n_lv.shape[-1]
+    V = c.n_lv.shape[-1] if words else 0
     D = c.sx_k.shape[-1]
     m_n, kappa_n, V_n, nu_n = niw_posterior(c, hyper)
     k_gamma, k_iw, k_mu = jax.random.split(key, 3)
-    shapes = jnp.concatenate([(hyper.beta0 + c.n_lv).reshape(-1),
-                              (hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l])
+    shapes = jnp.concatenate(([(hyper.beta0 + c.n_lv).reshape(-1)] if words else [])
+                             + [(hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l])
     g = log_gamma(k_gamma, shapes)
     log_W = g[:L * V].reshape(L, V)
-    if word_mask is not None:
+    if word_mask is not None and words:
         log_W = jnp.where(word_mask, log_W, -jnp.inf)
+        log_W = jnp.where(word_mask, log_W - logsumexp(log_W, axis=-1, keepdims=True),
+                          ABSENT_LOG_W)
+    elif words:
+        log_W = log_W - logsumexp(log_W, axis=-1, keepdims=True)
     log_phi = g[L * V:L * (V + K)].reshape(L, K)
     log_pi = g[L * (V + K):]
     M, M_inv = inverse_wishart_factors(k_iw, nu_n, V_n)
@@ -153,9 +159,6 @@ def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None):
     M_inv_T = jnp.swapaxes(M_inv, -1, -2)
     Sigma = tiny_matmul(M_inv_T, M_inv)
     mu = m_n + tiny_matvec(M_inv_T, normals(k_mu, (K, D))) / jnp.sqrt(kappa_n)[:, None]
-    log_W = log_W - logsumexp(log_W, axis=-1, keepdims=True)
-    if word_mask is not None:
-        log_W = jnp.where(word_mask, log_W, ABSENT_LOG_W)
     theta = Theta(log_W=log_W, mu=mu, Sigma=Sigma,
                   log_phi=log_phi - logsumexp(log_phi, axis=-1, keepdims=True),
                   log_pi=log_pi - logsumexp(log_pi))
