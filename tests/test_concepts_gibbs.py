@@ -13,6 +13,7 @@ import pytest
 from scipy import stats
 
 from spcoa_jax.concepts.fit import fit
+from spcoa_jax.concepts.gibbs import collapsed_concepts, sparse_words, words_bucket
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.concepts.hyper import (ABSENT_LOG_W, Hyper, counts, log_joint_collapsed,
                                       niw_posterior, sample_theta)
@@ -220,8 +221,6 @@ def test_bad_x_sd_is_rejected():
 
 def test_collapsed_pass_without_words_is_the_pass_over_empty_bags():
     # J = 0 (fit's positions-only stage) leaves the word term out; with empty bags it is 0
-    from spcoa_jax.concepts.gibbs import collapsed_concepts, sparse_words, words_bucket
-
     empty = jnp.zeros_like(O)
     assert words_bucket(empty) == 0 and words_bucket(O) == 8
     C0, i = jnp.array([0, 1, 0, 1]), jnp.array([1, 1, 0, 0])

@@ -146,12 +146,12 @@ def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = Tru
                              + [(hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l])
     g = log_gamma(k_gamma, shapes)
     log_W = g[:L * V].reshape(L, V)
-    if word_mask is not None and words:
+    if words and word_mask is None:
+        log_W = log_W - logsumexp(log_W, axis=-1, keepdims=True)
+    elif words:  # normalised over the vocabulary only
         log_W = jnp.where(word_mask, log_W, -jnp.inf)
         log_W = jnp.where(word_mask, log_W - logsumexp(log_W, axis=-1, keepdims=True),
                           ABSENT_LOG_W)
-    elif words:
-        log_W = log_W - logsumexp(log_W, axis=-1, keepdims=True)
     log_phi = g[L * V:L * (V + K)].reshape(L, K)
     log_pi = g[L * (V + K):]
     M, M_inv = inverse_wishart_factors(k_iw, nu_n, V_n)
