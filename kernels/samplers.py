@@ -56,6 +56,20 @@ def random_words(key, shape):
     return _philox(k[0], k[1], c, zero, zero, zero)
 
 
+def _pooled_words(keys, sizes):
+    """``random_words(keys[s], (sizes[s],))`` for every s, concatenated, from one Philox
+    evaluation keyed per element: the same words as separate calls, with one copy of the
+    unrolled hash in the program instead of one per call (each copy is ~400 operations, and
+    XLA's compile time grows with them)."""
+    k = jax.vmap(lambda key: jax.random.bits(key, (2,), jnp.uint32))(keys)      # [S, 2]
+    k0, k1 = (jnp.concatenate([jnp.broadcast_to(k[s, j], (n,)) for s, n in enumerate(sizes)])
+              for j in (0, 1))
+    c = jnp.concatenate([lax.iota(jnp.uint32, n) for n in sizes])
+    zero = jnp.zeros_like(c)
+    # a barrier, or XLA fuses the hash into each consumer of a slice and repeats it there
+    return lax.optimization_barrier(_philox(k0, k1, c, zero, zero, zero)[:3])
+
+
 def _uniform(word):
     """U(0, 1) on the midpoints of 2^23 equal bins: never 0 or 1, so logs and the inverse
     normal CDF stay finite."""
@@ -104,17 +118,17 @@ def _proposal(a, w0, w1, w2):
 _GROUPS = (8, 16, 32, 64, 128)
 
 
-def _retry(key, a, value, group: int):
-    """One retry round over the flat arrays (length a multiple of ``group``). Member s of group
-    g is element s * G + g: the groups are strided so that finding each group's first pending
+def _retry(words, a, value, group: int):
+    """One retry round over the flat arrays (length a multiple of ``group``), with the
+    round's random ``words`` (three arrays of length len(a) / group). Member s of group g is
+    element s * G + g: the groups are strided so that finding each group's first pending
     member is a reduction over a leading axis. The proposals are scattered back rather than
     selected by broadcasting, which XLA would fuse by recomputing them for every member."""
     G = a.shape[0] // group
     member = jnp.arange(group, dtype=jnp.int32)[:, None]
     first = jnp.min(jnp.where(value.reshape(group, G) == jnp.inf, member, group), axis=0)
     idx = first * G + jnp.arange(G, dtype=jnp.int32)  # >= len(a) where nothing is pending
-    w = random_words(key, (G,))
-    new = _proposal(jnp.take(a, idx, mode="fill", fill_value=1.0), w[0], w[1], w[2])
+    new = _proposal(jnp.take(a, idx, mode="fill", fill_value=1.0), *words)
     return value.at[idx].set(new, mode="drop")
 
 
@@ -124,7 +138,8 @@ def log_gamma(key, a):
     In log space because for a ~ 0.01 the draw itself underflows float32. Every element's
     value is its first accepted proposal of a sequence of fresh, independent ones, whichever
     retry round supplies them, so the draw is exact; a ``while_loop`` runs retry rounds until
-    no element is pending.
+    no element is pending. The fixed rounds' words come from one pooled Philox evaluation
+    (:func:`_pooled_words`).
     """
     a = jnp.asarray(a, jnp.float32)
     shape = a.shape
@@ -134,12 +149,17 @@ def log_gamma(key, a):
     a = jnp.pad(a.reshape(-1), (0, padded - n), constant_values=1.0)
     k_first, k_retry = jax.random.split(key)
     value = _proposal(a, *random_words(k_first, (padded,))[:3])
+    rounds = jax.vmap(lambda r: jax.random.fold_in(k_retry, r))(jnp.arange(len(_GROUPS)))
+    sizes = [padded // group for group in _GROUPS]
+    pool = _pooled_words(rounds, sizes)
+    ends = np.cumsum([0] + sizes)
     for r, group in enumerate(_GROUPS):
-        value = _retry(jax.random.fold_in(k_retry, r), a, value, group)
+        value = _retry([w[ends[r]:ends[r + 1]] for w in pool], a, value, group)
 
     def more(state):
         value, r = state
-        return _retry(jax.random.fold_in(k_retry, r), a, value, span), r + 1
+        words = random_words(jax.random.fold_in(k_retry, r), (padded // span,))
+        return _retry(words[:3], a, value, span), r + 1
 
     value, _ = lax.while_loop(lambda s: jnp.any(s[0] == jnp.inf), more,
                               (value, jnp.int32(len(_GROUPS))))

@@ -1,5 +1,6 @@
 """``spcoa run`` end to end on a tiny SIGVerseV2 config: the result-folder contract, a kill and
-resume that reproduces an uninterrupted run, and identical numbers on 1 and 4 devices.
+resume that reproduces an uninterrupted run (resumed with one learning thread, run with two),
+and identical numbers on 1 and 4 devices.
 
 Each run is a subprocess (a kill must be a real SIGINT; the device count is fixed at JAX start);
 they share a persistent compilation cache so only the first pays for compiling.
@@ -156,8 +157,9 @@ def test_kill_and_resume_reproduces_the_uninterrupted_run(tiny):
     assert proc.returncode == 130, err[-2000:]
     partial = _numbers(out)
     assert 1 <= len(partial) < len(_numbers(reference)), "the kill came too late to test resuming"
-    done = subprocess.run(_command(config, out), env=_env(tmp), capture_output=True, text=True,
-                          timeout=1800)
+    # resumed on one thread: the numbers do not depend on experiment.workers (default 2)
+    done = subprocess.run(_command(config, out) + ["--set", "experiment.workers=1"], env=_env(tmp),
+                          capture_output=True, text=True, timeout=1800)
     assert done.returncode == 0, done.stderr[-3000:]
     assert _numbers(out) == _numbers(reference)
     assert json.loads((out / "summary.json").read_text()) == \

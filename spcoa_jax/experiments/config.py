@@ -36,6 +36,7 @@ class Experiment:
     trials: int = 10
     out: str = "results/experiment"
     batch: int = 4           # trials computed together (memory stays bounded as trials grow)
+    workers: int = 2         # threads learning trials side by side (1: one after another)
 
 
 @dataclass(frozen=True)
@@ -127,8 +128,9 @@ _CHOICES = {
     "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
     "mcl.speech_likelihood": ("conditional", "joint"),
 }
-_POSITIVE = {"experiment.trials", "experiment.batch", "speech.iterations", "gibbs.chains",
-             "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles", "mcl.max_vocab",
+_POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "speech.iterations",
+             "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
+             "mcl.max_vocab",
              "distributed.num_processes", "gibbs.alpha", "gibbs.gamma", "gibbs.beta0",
              "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
 _NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "mcl.lag", "mcl.ess_threshold",

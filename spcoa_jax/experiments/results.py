@@ -7,6 +7,7 @@ import io
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -108,13 +109,19 @@ def summary_markdown(summary: dict, title: str) -> str:
 # --- progress ----------------------------------------------------------------------------
 
 class Progress:
-    """A plain-text progress bar on stderr: done/total (trial, condition) pairs, elapsed, ETA."""
+    """A plain-text progress bar on stderr: done/total (trial, condition) pairs, elapsed, ETA.
+    Thread-safe (the runner's learning threads advance it)."""
 
     def __init__(self, total: int, done: int, stream=sys.stderr, width: int = 30):
         self.total, self.done, self.stream, self.width = total, done, stream, width
         self.start, self.start_done = time.perf_counter(), done
+        self.lock = threading.Lock()
 
     def advance(self, n: int, what: str) -> None:
+        with self.lock:
+            self._advance(n, what)
+
+    def _advance(self, n: int, what: str) -> None:
         self.done = min(self.total, self.done + n)
         elapsed = time.perf_counter() - self.start
         rate = (self.done - self.start_done) / elapsed if elapsed > 0 else 0.0

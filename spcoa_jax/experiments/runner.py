@@ -17,9 +17,10 @@ of a whole line on an ``O_APPEND`` descriptor followed by ``fsync``)::
 A rerun reads ``results.jsonl`` (a torn last line from a kill is dropped), skips the
 (trial, condition) pairs it holds, and recomputes the rest; trials are computed in fixed
 batches of ``experiment.batch``, and each condition's numbers depend only on its own keys, so
-the rerun's numbers equal an uninterrupted run's. With ``[sweep]`` every combination of the
-swept values is a sub-folder ``key=value,...`` holding such a folder, and ``DIR/sweep.json``
-maps each to its summary.
+the rerun's numbers equal an uninterrupted run's, whatever ``experiment.workers`` (the threads
+that learn trials side by side, :class:`_Learner`) either run had. With ``[sweep]`` every
+combination of the swept values is a sub-folder ``key=value,...`` holding such a folder, and
+``DIR/sweep.json`` maps each to its summary.
 """
 
 from __future__ import annotations
@@ -29,8 +30,11 @@ import itertools
 import json
 import os
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -44,7 +48,7 @@ from spcoa_jax.metrics import ear
 
 # --- the runner --------------------------------------------------------------------------
 
-_RESUMABLE_KEYS = {"trials", "out", "batch"}
+_RESUMABLE_KEYS = {"trials", "out", "batch", "workers"}
 
 
 def _check_same_config(out: Path, config: Config) -> None:
@@ -107,16 +111,19 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
                    stream=sys.stderr if progress else open(os.devnull, "w"))
     source = pipeline.make_source(config)
     B = config.experiment.batch
-    for start in range(0, trials, B):
-        batch = [t for t in range(start, min(start + B, trials))]
-        if not any(t in todo for t in batch):
-            continue
-        lines = run_batch(config, source, batch, out if writer else None, bar)
-        for record in lines:
-            if writer and (record["trial"], record["condition"]) not in done:
-                append_line(results, record)
-                done.add((record["trial"], record["condition"]))
-                records.append(record)
+    batches = [b for b in (list(range(start, min(start + B, trials)))
+                           for start in range(0, trials, B)) if any(t in todo for t in b)]
+    with _Learner(config, source, bar) as learner:
+        pending = learner.submit(batches[0]) if batches else []
+        for k, batch in enumerate(batches):
+            learned = [f.result() for f in pending]
+            # the next batch learns while this one localizes
+            pending = learner.submit(batches[k + 1]) if k + 1 < len(batches) else []
+            for record in record_batch(config, learned, out if writer else None, bar):
+                if writer and (record["trial"], record["condition"]) not in done:
+                    append_line(results, record)
+                    done.add((record["trial"], record["condition"]))
+                    records.append(record)
     summary = summarize([r for r in records if r["trial"] < trials], order)
     if writer:
         write_atomic(out / "summary.json", json.dumps(summary, indent=1).encode())
@@ -125,20 +132,70 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
     return summary
 
 
-def run_batch(config: Config, source, batch: list[int], out: Path | None, bar: Progress) -> list[dict]:
-    """The result lines of the trials ``batch``, computed together; artifacts into ``out``."""
-    inputs = [source(t) for t in batch]
-    positions = pipeline.teaching_positions(config, batch, inputs)
-    lines, runs, learned_of = [], [], {}
-    for t, inp, x in zip(batch, inputs, positions):
+class TrialLearned(NamedTuple):
+    """One trial after learning: its input, teaching positions, speech and every condition's
+    Gibbs result, and the test runs it asks of MCL (plain first)."""
+
+    trial: int
+    input: pipeline.TrialInput
+    x: np.ndarray
+    heard: dict                      # method → hearing.Heard
+    learned: dict                    # (method, model) → pipeline.Learned
+    runs: list                       # pipeline.Run
+
+
+class _Stopped(Exception):
+    """A learning thread ends early: the sweep was interrupted."""
+
+
+class _Learner:
+    """Learns trials on ``experiment.workers`` threads (in order on the caller's thread with
+    1, and always so with several processes, whose sharded programs must start in the same
+    order on every host).
+
+    A trial is segmentation on the host followed by Gibbs programs in XLA, which releases the
+    GIL, and XLA:CPU runs one such program on about one core; so two trials learn side by side
+    at nearly twice the rate, and the caller localizes a batch while the next one learns. The
+    numbers do not change: every condition draws from its own keys, and concurrent calls of a
+    jitted function compile it once."""
+
+    def __init__(self, config: Config, source, bar: Progress):
+        self.config, self.source, self.bar = config, source, bar
+        workers = 1 if scale.several_processes() else config.experiment.workers
+        self.pool = ThreadPoolExecutor(workers) if workers > 1 else None
+        self.stop = threading.Event()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        if self.pool is not None:
+            self.pool.shutdown(wait=exc[0] is None, cancel_futures=True)
+
+    def submit(self, batch: list[int]) -> list:
+        """Futures of the batch's trials (their teaching positions computed here, together)."""
+        inputs = [self.source(t) for t in batch]
+        positions = pipeline.teaching_positions(self.config, batch, inputs)
+        jobs = [(t, inp, x) for t, inp, x in zip(batch, inputs, positions)]
+        if self.pool is None:
+            return [_Deferred(self._learn, *job) for job in jobs]
+        return [self.pool.submit(self._learn, *job) for job in jobs]
+
+    def _learn(self, t: int, inp, x) -> TrialLearned:
+        config = self.config
         key = pipeline.trial_key(config, t)
+        if self.stop.is_set():
+            raise _Stopped
         heard = hearing.hear(config, key, inp, config.speech.methods)
-        runs.append(pipeline.Run(t, BASELINE, inp.problem, None, None))
+        learned, runs = {}, [pipeline.Run(t, BASELINE, inp.problem, None, None)]
         for method in config.speech.methods:
             for model in config.gibbs.models:
+                if self.stop.is_set():
+                    raise _Stopped
                 r = pipeline.learn(config, key, x, inp, heard[method], method, model)
-                learned_of[t, method, model] = r
-                bar.advance(1, f"trial {t} {method}/{model}")
+                learned[method, model] = r
+                self.bar.advance(1, f"trial {t} {method}/{model}")
                 if model == "spcoa":
                     seg = heard[method].segmentation
                     runs.append(pipeline.Run(
@@ -146,8 +203,28 @@ def run_batch(config: Config, source, batch: list[int], out: Path | None, bar: P
                         pipeline.padded_theta(config, r.theta, f"trial {t} {method}/spcoa"),
                         pipeline.test_utterances(config, inp.problem, heard[method].test_words,
                                                  seg.vocab, r.word_weights)))
-        if out is not None:
-            _save_learning(out, config, t, inp, x, heard, learned_of)
+        return TrialLearned(t, inp, x, heard, learned, runs)
+
+
+class _Deferred:
+    """A future of the one-thread learner: computed on the caller's thread when asked for, so
+    a batch is localized and written before the next one learns."""
+
+    def __init__(self, fn, *args):
+        self.fn, self.args = fn, args
+
+    def result(self):
+        return self.fn(*self.args)
+
+
+def record_batch(config: Config, trials: list[TrialLearned], out: Path | None,
+                 bar: Progress) -> list[dict]:
+    """The result lines of a batch of learned trials: their test runs localized together;
+    artifacts into ``out``."""
+    if out is not None:
+        for tl in trials:
+            _save_learning(out, config, tl)
+    runs = [run for tl in trials for run in tl.runs]
     start = time.perf_counter()
     err, particles = pipeline.localization_batch(config, runs)
     share = (time.perf_counter() - start) / len(runs)
@@ -158,19 +235,20 @@ def run_batch(config: Config, source, batch: list[int], out: Path | None, bar: P
                                     "EAR": float(ear(e))}
     if out is not None:
         _save_localization(out, runs, err, particles)
-    for t in batch:
+    lines = []
+    for tl in trials:
         for method in config.speech.methods:
             for model in config.gibbs.models:
-                r = learned_of[t, method, model]
-                record = {"trial": t, "condition": f"{method}/{model}", **r.metrics}
+                r = tl.learned[method, model]
+                record = {"trial": tl.trial, "condition": f"{method}/{model}", **r.metrics}
                 seconds = r.seconds
                 if model == "spcoa":
-                    record.update(metrics[t, f"{method}_spcoa"])
+                    record.update(metrics[tl.trial, f"{method}_spcoa"])
                     seconds += share
                 record["seconds"] = seconds
                 lines.append(record)
-        lines.append({"trial": t, "condition": BASELINE, **metrics[t, BASELINE]})
-    bar.advance(len(batch), f"localized trials {batch[0]}-{batch[-1]}")
+        lines.append({"trial": tl.trial, "condition": BASELINE, **metrics[tl.trial, BASELINE]})
+    bar.advance(len(trials), f"localized trials {trials[0].trial}-{trials[-1].trial}")
     return lines
 
 
@@ -178,9 +256,10 @@ def _trial_dir(out: Path, t: int) -> Path:
     return out / "artifacts" / f"trial{t:03d}"
 
 
-def _save_learning(out: Path, config: Config, t: int, inp, x, heard, learned_of) -> None:
+def _save_learning(out: Path, config: Config, tl: TrialLearned) -> None:
     from spcoa_jax.concepts.store import save_theta
 
+    t, inp, x, heard = tl.trial, tl.input, tl.x, tl.heard
     folder = _trial_dir(out, t)
     if not (out / "artifacts" / "map.npz").exists():
         g = inp.problem.grid
@@ -192,7 +271,7 @@ def _save_learning(out: Path, config: Config, t: int, inp, x, heard, learned_of)
     hyper = pipeline.hyper_of(config)
     for method in config.speech.methods:
         for model in config.gibbs.models:
-            r = learned_of[t, method, model]
+            r = tl.learned[method, model]
             sub = folder / f"{method}_{model}"
             save_theta(sub, r.theta, heard[method].segmentation.vocab,
                        hyper if model == "spcoa" else hyper._replace(K=1),

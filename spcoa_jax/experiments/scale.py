@@ -40,6 +40,10 @@ def initialize(config: Config) -> None:
     _initialized = True
 
 
+def several_processes() -> bool:
+    return jax.process_count() > 1
+
+
 def is_writer() -> bool:
     """Only process 0 writes results."""
     return jax.process_index() == 0
