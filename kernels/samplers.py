@@ -59,8 +59,8 @@ def random_words(key, shape):
 def _pooled_words(keys, sizes):
     """``random_words(keys[s], (sizes[s],))`` for every s, concatenated, from one Philox
     evaluation keyed per element: the same words as separate calls, with one copy of the
-    unrolled hash in the program instead of one per call (each copy is ~400 operations, and
-    XLA's compile time grows with them)."""
+    unrolled hash in the program instead of one per call (each copy is ~400 operations to
+    trace, lower and compile)."""
     k = jax.vmap(lambda key: jax.random.bits(key, (2,), jnp.uint32))(keys)      # [S, 2]
     k0, k1 = (jnp.concatenate([jnp.broadcast_to(k[s, j], (n,)) for s, n in enumerate(sizes)])
               for j in (0, 1))

@@ -91,6 +91,19 @@ def test_random_words_are_uniform_and_independent():
     assert np.all(np.abs(c[np.triu_indices(5, 1)]) < 5 / np.sqrt(N))
 
 
+def test_pooled_words_are_the_separate_calls_words():
+    """log_gamma's retry rounds take their words from one pooled hash: they must be exactly
+    the words each round's own random_words call would give."""
+    keys = jax.random.split(jax.random.key(15), 3)
+    sizes = (384, 192, 24)
+    pooled = jax.jit(samplers._pooled_words, static_argnums=1)(keys, sizes)
+    separate = [np.concatenate([np.asarray(samplers.random_words(k, (n,))[j])
+                                for k, n in zip(keys, sizes)]) for j in range(3)]
+    assert len(pooled) == 3
+    for p, s in zip(pooled, separate):
+        np.testing.assert_array_equal(np.asarray(p), s)
+
+
 def test_categorical_extreme_logits():
     logits = jnp.array([[-1e30, 0.0, -1e30], [-200.0, -100.0, -1e4]])
     d = samplers.categorical(jax.random.key(6), logits)

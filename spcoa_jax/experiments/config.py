@@ -130,9 +130,8 @@ _CHOICES = {
 }
 _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "speech.iterations",
              "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
-             "mcl.max_vocab",
-             "distributed.num_processes", "gibbs.alpha", "gibbs.gamma", "gibbs.beta0",
-             "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
+             "mcl.max_vocab", "distributed.num_processes", "gibbs.alpha", "gibbs.gamma",
+             "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
 _NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "mcl.lag", "mcl.ess_threshold",
                  "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}
