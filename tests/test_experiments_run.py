@@ -184,3 +184,7 @@ def test_other_config_in_the_same_folder_is_refused(tiny):
     done = subprocess.run(_command(config, reference) + ["--set", "gibbs.iterations=4"],
                           env=_env(tmp), capture_output=True, text=True, timeout=300)
     assert done.returncode == 2 and "gibbs.iterations" in done.stderr
+    # the batch is the width of the vmapped MCL chunks, which can change the numbers
+    done = subprocess.run(_command(config, reference) + ["--set", "experiment.batch=2"],
+                          env=_env(tmp), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2 and "experiment.batch" in done.stderr

@@ -18,8 +18,9 @@ C_t is drawn one of two ways (``sampler``):
   -1711). It costs a sequential pass over the data per sweep (``spcoa bench gibbs``, 1,000
   chains: about 1,200 chain-sweeps/s against the blocked step's 2,500, CPU), and with few
   chains the better-mixed chains did not raise ARI (ARI_C of lattice words over trials 0, 3,
-  6, 8-16 chains: 0.665 against 0.657); with 64 chains they do, at several times the cost of
-  Experiment I's 8 blocked chains (README), so the default stays the paper's blocked step.
+  6, 8-16 chains: 0.665 against 0.657); with 64 chains they do (put lattice words first,
+  which Experiment I's config therefore runs, README), at several times the cost of 8 blocked
+  chains, so the library's default stays the paper's blocked step.
 """
 
 from __future__ import annotations

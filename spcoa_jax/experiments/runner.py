@@ -48,7 +48,11 @@ from spcoa_jax.metrics import ear
 
 # --- the runner --------------------------------------------------------------------------
 
-_RESUMABLE_KEYS = {"trials", "out", "batch", "workers"}
+# keys a resume may change: they do not change a number. Not ``batch``: it is also the width of
+# the vmapped MCL chunks, and XLA's code for a vmapped batch depends on its width; global
+# localization amplifies the last-bit differences (SIGVerseV2: one trial's 0.40 m became 1.28 m
+# with batch 2 instead of 5)
+_RESUMABLE_KEYS = {"trials", "out", "workers"}
 
 
 def _check_same_config(out: Path, config: Config) -> None:
