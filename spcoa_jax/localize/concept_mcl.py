@@ -106,7 +106,9 @@ At 0.1 a name takes at most log(1 + 9 · max_l p(O_t | W_l) / p(O_t | Θ)) nats 
 Chosen between 0 and 0.1 on the 10 trials of ``configs/sigverse_v2.toml`` with their saved Θ
 (global start): 0 left 1 lattice, 1 nbest1 and 2 bos runs on a wrong place, 0.1 one nbest1 run
 (2.3 m) and the bos run of the trial where plain MCL also fails (mean error lattice / nbest1 / bos
-0.95 / 0.52 / 1.21 m with 0, 0.45 / 0.69 / 0.87 m with 0.1, plain 1.01 m)."""
+0.95 / 0.52 / 1.21 m with 0, 0.45 / 0.69 / 0.87 m with 0.1, plain 1.01 m), an earlier version of
+that config. It now learns with 64 collapsed chains and runs ε = 0.5: with that Θ, 0.1 left one
+lattice run 4.04 m off (README, Experiment I)."""
 
 
 class SpeechEvidence(NamedTuple):
