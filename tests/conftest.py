@@ -41,3 +41,11 @@ def julius_path(datasets):
 @pytest.fixture(scope="session")
 def willow_yaml(datasets):
     return _need(datasets / "maps" / "willow" / "willow-2010-02-18-0.10.yaml")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Files holding a ``slow`` test first, the rest in their usual order: with one worker per
+    core (``-n auto --dist loadfile``) the long files then run beside the short ones instead of
+    after them (longest job first)."""
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)
