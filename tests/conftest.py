@@ -43,7 +43,7 @@ def willow_yaml(datasets):
     return _need(datasets / "maps" / "willow" / "willow-2010-02-18-0.10.yaml")
 
 
-def pytest_collection_modifyitems(config, items):
+def pytest_collection_modifyitems(items):
     """Files holding a ``slow`` test first, the rest in their usual order: with one worker per
     core (``-n auto --dist loadfile``) the long files then run beside the short ones instead of
     after them (longest job first)."""
