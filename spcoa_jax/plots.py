@@ -38,7 +38,7 @@ BASELINE = "mcl_baseline"
 _SEG_COLOUR = {"lattice": "tab:red", "nbest1": "tab:blue", "bos": "tab:green"}
 _OTHER_COLOURS = ("tab:purple", "tab:orange", "tab:brown", "tab:olive", "tab:cyan", "tab:pink")
 _NO_POSITIONS = {"dpm"}  # models without position distributions i_t
-_FREE_THRESH = 0.196  # ROS map_server's default, as spcoa_jax.world.grid.free_mask
+_FREE_THRESH = 0.196  # ROS map_server's default, as spcoa_jax.robot.grid.free_mask
 
 
 class FigureSkipped(UserWarning):

@@ -9,7 +9,7 @@ import pytest
 from scipy import ndimage, stats
 
 from kernels.distance import edt, squared_edt
-from spcoa_jax.world.grid import (
+from spcoa_jax.robot.grid import (
     distance_field, free_cells, free_mask, make_grid, sample_free_poses, world_to_cell)
 
 

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spcoa_jax.world.grid import distance_field, free_mask, world_to_cell
+from spcoa_jax.robot.grid import distance_field, free_mask, world_to_cell
 from spcoa_jax.world.layouts import (
     KANA, PHRASES, TEST_PHRASE, floor, held_out_sentence, room, teaching_sentences, trajectory)
 

@@ -5,13 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spcoa_jax.localize.command import summarize
+from spcoa_jax.cli.localize import summarize
 from spcoa_jax.localize.concept_mcl import bag_of_words, utterances
 from spcoa_jax.localize.problem import Problem, arrays_only, pad, stack
-from spcoa_jax.localize.sensor import likelihood_field, likelihood_field_params, make_sensor
-from spcoa_jax.localize.motion import make_noise
+from spcoa_jax.robot.sensor import likelihood_field, likelihood_field_params, make_sensor
+from spcoa_jax.robot.motion import make_noise
 from spcoa_jax.localize.mcl import mcl, particles_at
-from spcoa_jax.world.grid import make_grid
+from spcoa_jax.robot.grid import make_grid
 from spcoa_jax.world.stream import Stream
 
 
@@ -117,7 +117,7 @@ def _mirror_room():
     """A bare 2 m x 3 m room, symmetric under the half-turn (x, y, θ) -> (2 - x, 3 - y, θ + π),
     and a robot whose 0.3 m range sensor never reaches a wall: every scan reads max range, so
     the sensor model weighs every pose alike and only the place name can tell where it is."""
-    from spcoa_jax.localize.motion import odometry_increments
+    from spcoa_jax.robot.motion import odometry_increments
 
     res, border = 0.05, 2
     occ = np.ones((60 + 2 * border, 40 + 2 * border), np.float32)
@@ -157,7 +157,7 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     concept proposal (``concept_proposal=0.5``) on top. The conditional says which place, not
     where in it: the cloud keeps the half of the room that is げんかん's, whose weighted mean
     is 0.27 m from the robot."""
-    from spcoa_jax.localize.command import localize
+    from spcoa_jax.cli.localize import localize
     from spcoa_jax.localize.mcl import MCLConfig
 
     problem = _mirror_room()
@@ -191,7 +191,7 @@ def test_room_test_run_is_the_same_route_in_every_trial():
     """The paper's test run (§V-C): the route and the utterance positions are shared by all
     trials, which differ in their noise; one visit per (place, name) pair, each hearing the
     held-out phrase; the robot starts where the first name is heard."""
-    from spcoa_jax.localize.command import world_test_problem
+    from spcoa_jax.cli.localize import world_test_problem
     from spcoa_jax.world.layouts import TEST_PHRASE, room
 
     a, b = world_test_problem("room", 0, 0), world_test_problem("room", 0, 1)

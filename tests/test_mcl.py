@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.localize.motion import make_noise
-from spcoa_jax.localize.sensor import (DistanceFilter, ShortReadings, beam_params, likelihood_field,
+from spcoa_jax.robot.motion import make_noise
+from spcoa_jax.robot.sensor import (DistanceFilter, ShortReadings, beam_params, likelihood_field,
                                        likelihood_field_params, make_sensor, range_lookup, ray_caster,
                                        short_params)
 from spcoa_jax.metrics import ear, localization_error
-from spcoa_jax.world.grid import make_grid
+from spcoa_jax.robot.grid import make_grid
 from spcoa_jax.world.simulate import simulate_stream
 
 NOISE = make_noise(0.02, 0.005, 0.02, 0.005)
@@ -209,7 +209,7 @@ def test_a_cloud_wholly_off_the_free_cells_restarts_uniform(world, model):
     map allows; it restarts uniform over the free cells (each in the room, spread over it).
     A cloud with one particle on a free cell keeps going; without the option nothing moves."""
     from spcoa_jax.localize.mcl import Particles
-    from spcoa_jax.world.grid import free_mask, world_to_cell
+    from spcoa_jax.robot.grid import free_mask, world_to_cell
 
     lost = jnp.asarray(np.tile([[0.01, 1.5, 0.0], [-1.0, 1.0, 0.0], [2.0, 9.0, 0.0]],
                                (200, 1)), jnp.float32)
@@ -298,8 +298,8 @@ def test_misheard_name_does_not_capture_the_cloud_a_correct_one_helps(world, str
     from spcoa_jax.concepts.hyper import Theta
     from spcoa_jax.localize.concept_mcl import Utterances, concept_log_likelihood, speech_evidence
     from spcoa_jax.localize.mcl import Particles
-    from spcoa_jax.localize.motion import wrap_angle
-    from spcoa_jax.localize.sensor import Tempered
+    from spcoa_jax.robot.motion import wrap_angle
+    from spcoa_jax.robot.sensor import Tempered
 
     T, s, M = stream.u.shape[0], 3, 400
     centre = jnp.array([2.0, 1.5])

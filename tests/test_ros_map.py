@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.world.grid import make_grid, world_to_cell
+from spcoa_jax.robot.grid import make_grid, world_to_cell
 from spcoa_jax.world.ros_map import parse_map_yaml, read_pgm, read_ros_map, write_ros_map
 
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy import integrate, ndimage, stats
 
-from spcoa_jax.localize.sensor import (
+from spcoa_jax.robot.sensor import (
     BeamModel, DistanceFilter, ShortReadings, Tempered, beam_log_density, beam_params, likelihood_field,
     likelihood_field_params, make_sensor, range_lookup, ray_caster, sample_beam_model,
     scan_log_likelihood, short_log_density, short_params, short_posterior)
-from spcoa_jax.world.grid import distance_field, make_grid
+from spcoa_jax.robot.grid import distance_field, make_grid
 
 RES = 0.05
 
@@ -147,7 +147,7 @@ def test_beam_skip_leaves_out_beams_that_hit_unmapped_things(box):
     """A pillar the map lacks: its beams are near no mapped obstacle for any particle, so they
     are skipped; the wall beams are kept and scored exactly as by the plain field; with every
     return unexplained the filter is taken to be lost and all beams count (amcl's rule)."""
-    from spcoa_jax.localize.sensor import beam_skip
+    from spcoa_jax.robot.sensor import beam_skip
 
     world = np.asarray(box.occupancy).copy()
     world[25:35, 40:44] = 1.0  # 0.5 m x 0.2 m pillar at x = 1.0-1.2 m, y = 0.75-1.25 m
@@ -192,7 +192,7 @@ def test_tempered_model_scales_the_log_likelihood_and_flattens_the_weights(box):
     """Weight w scales the log-likelihood of either model (the plain field, beam skipping)
     exactly, and so spreads the particle weights: the effective sample size of a cloud around
     the truth grows."""
-    from spcoa_jax.localize.sensor import Tempered, beam_skip
+    from spcoa_jax.robot.sensor import Tempered, beam_skip
 
     sensor = make_sensor(beams=16, fov=np.pi, max_range=6.0)
     truth = jnp.array([0.5, 1.0, 0.3])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.world.grid import free_mask, world_to_cell
+from spcoa_jax.robot.grid import free_mask, world_to_cell
 from spcoa_jax.world.spcodataset import interpolate_truth, load_spcodataset
 
 # romaji syllables of the SIGVerseV2 place names -> hiragana, longest match first
@@ -160,7 +160,7 @@ def test_sigverse_truth_between_teachings_fits_the_scans(sig):
     # teaching) puts more beam endpoints on mapped obstacles than a linearly interpolated
     # correction does, and far more than the odometry itself
     from spcoa_jax.localize.problem import sigverse_fitted_sensor
-    from spcoa_jax.world.grid import occupied_mask
+    from spcoa_jax.robot.grid import occupied_mask
 
     sensor = sigverse_fitted_sensor(sig.sensor)
     occ = np.asarray(occupied_mask(sig.grid))

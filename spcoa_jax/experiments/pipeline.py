@@ -24,19 +24,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from kernels.contingency import ari
-from spcoa_jax.concepts.command import Teaching, place_name_par
+from spcoa_jax.cli.learn import Teaching, place_name_par
 from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, fit, selected_state
 from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.localize.command import concept_hooks, localize, test_run_config, test_run_start
+from spcoa_jax.cli.localize import concept_hooks, localize, test_run_config, test_run_start
 from spcoa_jax.localize.concept_mcl import SPEECH_EPSILON, Utterances, utterances
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
 from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
                                         data_problem, sensor_model)
-from spcoa_jax.localize.sensor import likelihood_field_params
+from spcoa_jax.robot.sensor import likelihood_field_params
 from spcoa_jax.rows import run_rows
 from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words
 
@@ -240,7 +240,7 @@ def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_par
     """Fig. 11: the particles of the concept-aided run just before and just after the utterance
     at ``step``. The stream (cut to a window holding ``step``) turns into steps that change
     nothing after step − 1 and after ``step``; with the run's own key this is exactly the
-    state of :func:`~spcoa_jax.localize.command.localize` at those steps."""
+    state of :func:`~spcoa_jax.cli.localize.localize` at those steps."""
     k_run, start = test_run_start(key, problem, num_particles, global_start)
     run_config = test_run_config(config, global_start)
     model = sensor_model(problem)

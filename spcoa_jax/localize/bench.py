@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
 from spcoa_jax.localize.problem import world_problem
-from spcoa_jax.localize.sensor import likelihood_field
+from spcoa_jax.robot.sensor import likelihood_field
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

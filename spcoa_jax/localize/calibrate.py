@@ -6,7 +6,7 @@ softmax, σ_hit and the α's as logs, the beam geometry as (field of view, centr
 sensor offset) mapped onto the beam angles of the initial sensor (its spacing and beam order are
 kept, only stretched and turned).
 
-Sensor. The likelihood field MCL uses (:func:`~spcoa_jax.localize.sensor.likelihood_field`) looks
+Sensor. The likelihood field MCL uses (:func:`~spcoa_jax.robot.sensor.likelihood_field`) looks
 the endpoint up in a cell table, which is piecewise constant in pose and geometry: its gradient
 with respect to the beam angles is zero. The fit therefore scores the *same* model with the
 endpoint's distance read by bilinear interpolation of the same boundary-distance field between
@@ -14,7 +14,7 @@ cell centres; the table value is the interpolant at the centre of each cell, so 
 agree up to the sub-cell position of the endpoint, and the before/after values of the table model
 are reported beside the fitted ones.
 
-With short readings (:class:`~spcoa_jax.localize.sensor.ShortReadings`, ``--short``) the weight
+With short readings (:class:`~spcoa_jax.robot.sensor.ShortReadings`, ``--short``) the weight
 z_short and rate λ_short of the short component are fitted too; its expected ranges are cast
 exactly at the scan poses and the current geometry, without a gradient (the cast range is
 piecewise constant in the geometry, as the table is), so the field term alone moves the geometry.
@@ -48,13 +48,13 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from spcoa_jax.localize.motion import (OdometryNoise, compose, make_noise, noise_std,
+from spcoa_jax.robot.motion import (OdometryNoise, compose, make_noise, noise_std,
                                        odometry_increments, wrap_angle)
-from spcoa_jax.localize.sensor import (LikelihoodFieldParams, RangeSensor, ShortParams,
+from spcoa_jax.robot.sensor import (LikelihoodFieldParams, RangeSensor, ShortParams,
                                        boundary_distance, likelihood_field,
                                        likelihood_field_params, mix_short, ray_caster,
                                        short_params)
-from spcoa_jax.world.grid import OccupancyGrid
+from spcoa_jax.robot.grid import OccupancyGrid
 
 SUPERSAMPLE = 2
 """Fine cells per map cell of the distance field (as :func:`likelihood_field`'s default)."""

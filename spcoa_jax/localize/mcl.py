@@ -55,10 +55,10 @@ import jax.numpy as jnp
 
 from kernels.resampling import ess, resample_if_needed
 from spcoa_jax.localize import smoother
-from spcoa_jax.localize.motion import OdometryNoise, sample_motion, wrap_angle
-from spcoa_jax.localize.pose import weighted_pose_mean
-from spcoa_jax.localize.sensor import scan_log_likelihood
-from spcoa_jax.world.grid import OccupancyGrid, free_mask, sample_free_poses, world_to_cell
+from spcoa_jax.robot.motion import OdometryNoise, sample_motion, wrap_angle
+from spcoa_jax.robot.pose import weighted_pose_mean
+from spcoa_jax.robot.sensor import scan_log_likelihood
+from spcoa_jax.robot.grid import OccupancyGrid, free_mask, sample_free_poses, world_to_cell
 
 ExtraLogLik = Callable[[Any, Any, jnp.ndarray], jnp.ndarray]
 """``extra(params, data_t, x [M, 3]) -> [M]``: an extra log-likelihood term for step t.

@@ -14,12 +14,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.localize.motion import OdometryNoise, make_noise
-from spcoa_jax.localize.sensor import (DistanceFilter, LikelihoodFieldParams, RangeLookup,
+from spcoa_jax.robot.motion import OdometryNoise, make_noise
+from spcoa_jax.robot.sensor import (DistanceFilter, LikelihoodFieldParams, RangeLookup,
                                        RangeSensor, ShortParams, ShortReadings, Tempered, beam_skip,
                                        likelihood_field, likelihood_field_params, range_lookup,
                                        short_params)
-from spcoa_jax.world.grid import OccupancyGrid
+from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.world.stream import Stream
 
 # Fitted to SIGVerseV2's own stream by ``spcoa calibrate --data`` (localize/calibrate.py: the

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.localize.pose import weighted_pose_mean
+from spcoa_jax.robot.pose import weighted_pose_mean
 
 
 class LagBuffer(NamedTuple):

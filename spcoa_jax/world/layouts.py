@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.world.grid import OccupancyGrid, distance_field, free_mask, make_grid
+from spcoa_jax.robot.grid import OccupancyGrid, distance_field, free_mask, make_grid
 
 KANA = {
     # Experiment I (SIGVerseV2)

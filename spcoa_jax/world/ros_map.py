@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.world.grid import OccupancyGrid, make_grid
+from spcoa_jax.robot.grid import OccupancyGrid, make_grid
 
 MODES = ("trinary", "scale", "raw")
 UNKNOWN_OCCUPANCY = 0.5  # the occupancy stored in unknown cells

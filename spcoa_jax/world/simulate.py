@@ -5,8 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.localize.motion import OdometryNoise, add_odometry_noise, odometry_increments
-from spcoa_jax.localize.sensor import BeamParams, RangeSensor, RayCaster, sample_beam_model
+from spcoa_jax.robot.motion import OdometryNoise, add_odometry_noise, odometry_increments
+from spcoa_jax.robot.sensor import BeamParams, RangeSensor, RayCaster, sample_beam_model
 from spcoa_jax.world.stream import Stream
 
 # Compiling the generator takes seconds, and it would repeat for every trajectory length: the

@@ -98,9 +98,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.localize.motion import odometry_increments
-from spcoa_jax.localize.sensor import RangeSensor, make_sensor
-from spcoa_jax.world.grid import OccupancyGrid, make_grid
+from spcoa_jax.robot.motion import odometry_increments
+from spcoa_jax.robot.sensor import RangeSensor, make_sensor
+from spcoa_jax.robot.grid import OccupancyGrid, make_grid
 from spcoa_jax.world.stream import Stream
 
 CM = 0.01

@@ -14,13 +14,13 @@ import sys
 from spcoa_jax.errors import SpcoaError
 
 COMMANDS = {
-    "localize": ("spcoa_jax.localize.command", "Monte Carlo localization and fixed-lag smoothing"),
+    "localize": ("spcoa_jax.cli.localize", "Monte Carlo localization and fixed-lag smoothing"),
     "calibrate": ("spcoa_jax.localize.calibrate", "fit sensor and motion parameters to a stream"),
-    "segment": ("spcoa_jax.speech.command", "unsupervised word discovery and PAR"),
-    "learn": ("spcoa_jax.concepts.command", "learn spatial concepts (blocked Gibbs)"),
-    "run": ("spcoa_jax.experiments.command", "config-driven multi-trial sweeps"),
+    "segment": ("spcoa_jax.cli.segment", "unsupervised word discovery and PAR"),
+    "learn": ("spcoa_jax.cli.learn", "learn spatial concepts (blocked Gibbs)"),
+    "run": ("spcoa_jax.cli.run", "config-driven multi-trial sweeps"),
     "plot": ("spcoa_jax.plots", "the paper's figures from a result folder"),
-    "bench": ("spcoa_jax.bench", "benchmarks that print one JSON line"),
+    "bench": ("spcoa_jax.cli.bench", "benchmarks that print one JSON line"),
 }
 
 

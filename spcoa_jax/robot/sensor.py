@@ -11,7 +11,7 @@ import numpy as np
 from kernels.raycast import cast_rays, pad_table
 from kernels.distance import edt
 from kernels.range_table import RangeTable, range_table
-from spcoa_jax.world.grid import OccupancyGrid, distance_field, free_mask, occupied_mask
+from spcoa_jax.robot.grid import OccupancyGrid, distance_field, free_mask, occupied_mask
 
 
 class RangeSensor(NamedTuple):

@@ -20,7 +20,7 @@ from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, SIGVERS
                                         SIGVERSE_TRACKING, SIGVERSE_WEIGHT, Problem, arrays_only,
                                         data_problem, sensor_model, stack, tuned,
                                         world_problem)
-from spcoa_jax.localize.sensor import likelihood_field_params
+from spcoa_jax.robot.sensor import likelihood_field_params
 from spcoa_jax.metrics import ear, localization_error
 
 
