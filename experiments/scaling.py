@@ -32,7 +32,7 @@ SWEEPS = [
 
 
 def bench(name: str, options: list[str]) -> dict:
-    cmd = [sys.executable, "-m", "spcoa_jax.cli", "bench", name, *options, "--json"]
+    cmd = [sys.executable, "-m", "spcoa_jax", "bench", name, *options, "--json"]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 

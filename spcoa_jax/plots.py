@@ -1,4 +1,4 @@
-"""``spcoa plot DIR``: the paper's figures (Figs. 4-8, 10, 11) from a ``spcoa run`` folder.
+"""The paper's figures (Figs. 4-8, 10, 11) from a ``spcoa run`` folder (``spcoa plot DIR``).
 
 One function per figure; each takes a :class:`ResultFolder`, reads only the files it needs and
 returns a matplotlib ``Figure`` (drawn without pyplot, so no global state and no display).
@@ -10,10 +10,8 @@ asked for by name, when the missing file is an error. Each PNG is written atomic
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import sys
 import warnings
 from pathlib import Path
 from typing import NamedTuple
@@ -26,6 +24,7 @@ from matplotlib.patches import Ellipse
 
 from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.experiments.results import BASELINE
 from spcoa_jax.metrics import EAR_THRESHOLD_M
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
@@ -33,8 +32,6 @@ SEGMENTATIONS = {"lattice": "latticelm", "nbest1": "1-best NPYLM", "bos": "BoS"}
 """Segmentation method -> the paper's name for it (Table V)."""
 MODELS = {"spcoa": "SpCoA", "dpm": "DPM"}
 """Clustering model -> the paper's name for it (Fig. 6)."""
-BASELINE = "mcl_baseline"
-"""The plain-MCL condition of results.jsonl and localization.npz."""
 _SEG_COLOUR = {"lattice": "tab:red", "nbest1": "tab:blue", "bos": "tab:green"}
 _OTHER_COLOURS = ("tab:purple", "tab:orange", "tab:brown", "tab:olive", "tab:cyan", "tab:pink")
 _NO_POSITIONS = {"dpm"}  # models without position distributions i_t
@@ -556,32 +553,3 @@ def render(root, out=None, figures=None, trial: int = 0, condition: str | None =
     if not written:
         raise SpcoaError("no figure could be drawn: " + "; ".join(skipped.values()), path=root)
     return written, skipped
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dir", metavar="DIR", help="result folder written by 'spcoa run --out'")
-    parser.add_argument("--out", help="folder for the PNGs (default DIR/figures)")
-    parser.add_argument("--figure", action="append", choices=list(FIGURES), metavar="NAME",
-                        help="draw only this figure (repeatable), its missing inputs then being "
-                             f"errors: {', '.join(FIGURES)}")
-    parser.add_argument("--trial", type=int, default=0, help="trial whose artifacts are shown")
-    parser.add_argument("--condition", help="'<seg>/spcoa' shown by Figs. 4, 5, 11 "
-                                            "(default: latticelm if present)")
-    parser.add_argument("--dpi", type=int, default=150, help="PNG resolution (dots per inch)")
-    parser.add_argument("--json", action="store_true", help="print one JSON line")
-
-
-def main(args: argparse.Namespace) -> int:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FigureSkipped)  # reported below, one line each
-        written, skipped = render(args.dir, args.out, args.figure, args.trial, args.condition,
-                                  args.dpi)
-    for name, why in skipped.items():
-        print(f"spcoa plot: skipped {name}: {why}", file=sys.stderr)
-    if args.json:
-        print(json.dumps({"figures": {k: str(v) for k, v in written.items()}, "skipped": skipped},
-                         ensure_ascii=False))
-    else:
-        for path in written.values():
-            print(path)
-    return 0

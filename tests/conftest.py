@@ -34,8 +34,18 @@ def sigverse_path(datasets):
 
 
 @pytest.fixture(scope="session")
+def cc4f_path(datasets):
+    return _need(datasets / "SpCoDataset" / "CC4F_turtlebot2")
+
+
+@pytest.fixture(scope="session")
 def julius_path(datasets):
     return _need(datasets / "julius")
+
+
+@pytest.fixture(scope="session")
+def step30_path(julius_path):
+    return _need(julius_path / "albertB-step30")
 
 
 @pytest.fixture(scope="session")

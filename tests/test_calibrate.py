@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from spcoa_jax.localize import calibrate
+from spcoa_jax.cli import calibrate
 from spcoa_jax.localize.calibrate import (boundary_distance, fit_motion, fit_motion_segments,
                                           fit_sensor, fit_short_sensor, increment_log_likelihood,
                                           smooth_log_likelihood, table_log_likelihood)
@@ -168,7 +168,7 @@ def test_gap_fit_recovers_alpha_from_sparse_known_positions(room):
 
 
 def test_command_prints_the_fitted_values(room, monkeypatch, capsys):
-    monkeypatch.setattr("spcoa_jax.world.scenario.make_trial", lambda *a, **k: room)
+    monkeypatch.setattr("spcoa_jax.localize.calibrate.make_trial", lambda *a, **k: room)
     parser = argparse.ArgumentParser()
     calibrate.add_arguments(parser)
     args = parser.parse_args(["--world", "room", "--steps", "200", "--scans", "100",
@@ -186,7 +186,7 @@ def test_command_prints_the_fitted_values(room, monkeypatch, capsys):
 
 
 def test_command_fits_short_readings_on_request(room, monkeypatch, capsys):
-    monkeypatch.setattr("spcoa_jax.world.scenario.make_trial", lambda *a, **k: room)
+    monkeypatch.setattr("spcoa_jax.localize.calibrate.make_trial", lambda *a, **k: room)
     parser = argparse.ArgumentParser()
     calibrate.add_arguments(parser)
     args = parser.parse_args(["--world", "room", "--steps", "100", "--scans", "100", "--short",

@@ -5,10 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spcoa_jax.cli.localize import summarize
-from spcoa_jax.localize.concept_mcl import bag_of_words, utterances
+from spcoa_jax.localize.concept_mcl import known_word_counts, speech_evidence, utterances
 from spcoa_jax.localize.problem import Problem, arrays_only, pad, stack
-from spcoa_jax.robot.sensor import likelihood_field, likelihood_field_params, make_sensor
+from spcoa_jax.localize.run import summarize
+from spcoa_jax.robot.sensor import beam_skip, likelihood_field, likelihood_field_params, make_sensor
 from spcoa_jax.robot.motion import make_noise
 from spcoa_jax.localize.mcl import mcl, particles_at
 from spcoa_jax.robot.grid import make_grid
@@ -23,7 +23,9 @@ def _problem(steps, seed):
     u = jnp.asarray(np.column_stack([np.zeros(steps), np.full(steps, 0.02), np.zeros(steps)]), jnp.float32)
     z = jnp.asarray(rng.uniform(0.2, 2.0, (steps, 8)), jnp.float32)
     x = jnp.asarray(np.column_stack([0.3 + 0.02 * np.arange(1, steps + 1), np.full(steps, 0.5), np.zeros(steps)]), jnp.float32)
-    return Problem(make_grid(occ, 0.05), sensor, likelihood_field_params(), make_noise(0.01, 0.01, 0.01, 0.01),
+    grid = make_grid(occ, 0.05)
+    return Problem(grid, sensor, likelihood_field(grid, sensor, likelihood_field_params()),
+                   make_noise(0.01, 0.01, 0.01, 0.01),
                    Stream(u, z, x, jnp.array([0.3, 0.5, 0.0])), np.array([1, steps - 1]),
                    np.ones(steps, bool), ("a", "b"))
 
@@ -33,7 +35,7 @@ def test_padding_changes_nothing():
     p = _problem(6, 0)
     padded = pad(p, 10)
     assert padded.stream.u.shape == (10, 3) and padded.valid.tolist() == [True] * 6 + [False] * 4
-    model = likelihood_field(p.grid, p.sensor, p.lf_params)
+    model = p.model
     key = jax.random.key(0)
     a, _ = mcl(key, particles_at(p.stream.x0, 50), p.stream.u, p.stream.z, model, p.noise)
     b, _ = mcl(key, particles_at(p.stream.x0, 50), padded.stream.u, padded.stream.z, model, p.noise)
@@ -62,9 +64,9 @@ def test_summary_ignores_padding_and_averages_trials():
     assert out["steps"] == 3 and out["trials"] == 2
 
 
-def test_bag_of_words_matches_kana_and_romaji_vocabularies():
-    assert bag_of_words("ここ わ げんかん だ よ", ("げんかん", "ここ", "です")).tolist() == [1, 1, 0]
-    assert bag_of_words("ここ わ げんかん だ よ", ("geNkaN", "koko")).tolist() == [1, 1]
+def test_known_word_counts_match_kana_and_romaji_vocabularies():
+    assert known_word_counts("ここ わ げんかん だ よ", ("げんかん", "ここ", "です")).tolist() == [1, 1, 0]
+    assert known_word_counts("ここ わ げんかん だ よ", ("geNkaN", "koko")).tolist() == [1, 1]
     spoken = utterances(5, [1, 3], ["げんかん", "げんかん げんかん"], ("げんかん",), word_weights=[0.5])
     assert spoken.heard.tolist() == [False, True, False, True, False]
     assert np.asarray(spoken.O)[:, 0].tolist() == [0, 0.5, 0, 1.0, 0]
@@ -100,12 +102,14 @@ def test_tuned_replaces_one_setting_and_rejects_what_does_not_apply():
 
     p = _problem(6, 0)
     assert tuned(p) is p
-    assert float(tuned(p, scan_weight=0.25).weight) == 0.25
+    assert float(tuned(p, scan_weight=0.25).model.weight) == 0.25
     np.testing.assert_allclose(np.asarray(tuned(p, noise_scale=0.5).noise.alpha), 0.005)
     with pytest.raises(SpcoaError, match="skips no beams"):
         tuned(p, min_explained=0.5)
-    skipping = p._replace(beam_skip=(jnp.float32(0.1), jnp.float32(0.7), jnp.float32(1.0)))
-    assert [float(v) for v in tuned(skipping, min_explained=0.4).beam_skip] == pytest.approx([0.1, 0.4, 1.0])
+    skipping = p._replace(model=beam_skip(p.model, likelihood_field_params(), 0.1, 0.7, 1.0))
+    skipped = tuned(skipping, min_explained=0.4).model
+    assert float(skipped.near_log_p) == float(skipping.model.near_log_p)
+    assert [float(skipped.min_explained), float(skipped.max_skipped)] == pytest.approx([0.4, 1.0])
     for bad in (dict(scan_weight=0.0), dict(noise_scale=-1.0)):
         with pytest.raises(SpcoaError, match="> 0"):
             tuned(p, **bad)
@@ -131,7 +135,8 @@ def _mirror_room():
     x_true = np.tile(x0, (steps, 1))
     u = odometry_increments(jnp.asarray(np.vstack([x0, x_true])))
     stream = Stream(u, jnp.full((steps, 8), 0.3), jnp.asarray(x_true), jnp.asarray(x0))
-    return Problem(grid, sensor, likelihood_field_params(), make_noise(0.01, 0.01, 0.01, 0.01),
+    return Problem(grid, sensor, likelihood_field(grid, sensor, likelihood_field_params()),
+                   make_noise(0.01, 0.01, 0.01, 0.01),
                    stream, np.array([0]), np.ones(steps, bool), ("ここ わ げんかん だ よ",))
 
 
@@ -157,8 +162,8 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     concept proposal (``concept_proposal=0.5``) on top. The conditional says which place, not
     where in it: the cloud keeps the half of the room that is げんかん's, whose weighted mean
     is 0.27 m from the robot."""
-    from spcoa_jax.cli.localize import localize
     from spcoa_jax.localize.mcl import MCLConfig
+    from spcoa_jax.localize.run import localize
 
     problem = _mirror_room()
     theta, vocab = _two_place_theta()
@@ -166,10 +171,10 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     spoken = utterances(steps, problem.teach_steps, problem.test_sentences, vocab)
     keys = jax.random.split(jax.random.key(3), 8)
     def run(th, sp, fraction=0.0, conditional=False):
+        evidence = None if th is None else speech_evidence(th, 0.0, conditional)
         return np.asarray(jax.vmap(lambda k: localize(
-            k, arrays_only(problem), th, sp, num_particles=1000, config=MCLConfig(),
-            global_start=True, concept_proposal=fraction, conditional=conditional,
-            speech_epsilon=0.0)[0])(keys))
+            k, arrays_only(problem), evidence, sp, num_particles=1000, config=MCLConfig(),
+            global_start=True, concept_proposal=fraction)[0])(keys))
 
     plain, aided, proposed = run(None, None), run(theta, spoken), run(theta, spoken, 0.5)
     conditional = run(theta, spoken, conditional=True)
@@ -186,12 +191,34 @@ def test_concepts_pick_the_mode_that_geometry_cannot():
     assert conditional.max() < 0.4 and conditional.min() > 0.15
 
 
+def test_a_new_epsilon_or_speech_term_reuses_the_compiled_run():
+    """ε and the choice between the conditional and the joint are traced values of the speech
+    evidence, not static settings: changing them does not compile the run again."""
+    from spcoa_jax.localize.mcl import MCLConfig
+    from spcoa_jax.localize.run import localize
+
+    problem = _mirror_room()
+    theta, vocab = _two_place_theta()
+    spoken = utterances(problem.valid.shape[0], problem.teach_steps, problem.test_sentences, vocab)
+
+    def run(epsilon, conditional):
+        return localize(jax.random.key(0), arrays_only(problem),
+                        speech_evidence(theta, epsilon, conditional), spoken, num_particles=100,
+                        config=MCLConfig(), global_start=True)
+
+    run(0.1, True)
+    compiled = localize._cache_size()
+    for epsilon, conditional in ((0.3, True), (0.0, False)):
+        assert np.isfinite(np.asarray(run(epsilon, conditional)[0])).all()
+    assert localize._cache_size() == compiled
+
+
 @pytest.mark.slow
 def test_room_test_run_is_the_same_route_in_every_trial():
     """The paper's test run (§V-C): the route and the utterance positions are shared by all
     trials, which differ in their noise; one visit per (place, name) pair, each hearing the
     held-out phrase; the robot starts where the first name is heard."""
-    from spcoa_jax.cli.localize import world_test_problem
+    from spcoa_jax.localize.problem import world_test_problem
     from spcoa_jax.world.layouts import TEST_PHRASE, room
 
     a, b = world_test_problem("room", 0, 0), world_test_problem("room", 0, 1)

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.tree_util import Partial
 
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
 from spcoa_jax.robot.motion import make_noise
@@ -90,7 +91,8 @@ def test_extra_loglik_hook_pulls_particles(world, stream, model):
 
     start = particles_uniform(jax.random.key(5), world, 2000)
     _, plain = mcl(jax.random.key(2), start, stream.u, blind, model, NOISE)
-    _, aided = mcl(jax.random.key(2), start, stream.u, blind, model, NOISE, extra=extra, extra_params=jnp.float32(0.05), extra_data=data)
+    _, aided = mcl(jax.random.key(2), start, stream.u, blind, model, NOISE,
+                   extra=Partial(extra, jnp.float32(0.05)), extra_data=data)
     e_plain = np.asarray(localization_error(plain.mean, stream.x_true))
     e_aided = np.asarray(localization_error(aided.mean, stream.x_true))
     assert e_aided[5] < 0.1 and e_plain[5] > 0.3
@@ -167,14 +169,14 @@ def test_sigverse_tracks_past_the_unmapped_furniture(sigverse_path, tracking):
     sees (with the first calibration the plain field drifted 0.62-2.3 m off from teaching 1,240
     on); with the problem's sensor model (beam skipping, tempered scans) the filter stays within
     0.4 m, with either setting (global runs' or known-start runs')."""
-    from spcoa_jax.localize.problem import data_problem, sensor_model
+    from spcoa_jax.localize.problem import data_problem
 
     problem = data_problem(sigverse_path, tracking=tracking)
     s, a, b = problem.stream, 1000, 1400
     teach = np.sort(problem.teach_steps[(problem.teach_steps >= a) & (problem.teach_steps < b)])
     assert len(teach) == 7
     _, trace = mcl(jax.random.key(0), particles_at(s.x_true[a - 1], 1000), s.u[a:b], s.z[a:b],
-                   sensor_model(problem), problem.noise)
+                   problem.model, problem.noise)
     errors = np.asarray(localization_error(trace.mean, s.x_true[a:b]))[teach - a]
     assert errors.max() < 0.4
 
@@ -274,9 +276,9 @@ def test_concept_proposal_recovers_where_reweighting_cannot(world, stream, model
             k_init, k_run = jax.random.split(key)
             start = particles_uniform(k_init, world, 200)
             _, trace = mcl(k_run, start, stream.u, stream.z, model, NOISE, grid=world,
-                           extra=concept_log_likelihood, extra_params=speech_evidence(theta),
-                           extra_data=spoken, propose=concept_proposal, propose_data=spoken,
-                           propose_params=ConceptProposal(theta, fraction))
+                           extra=Partial(concept_log_likelihood, speech_evidence(theta)),
+                           extra_data=spoken, propose_data=spoken,
+                           propose=Partial(concept_proposal, ConceptProposal(theta, fraction)))
             return localization_error(trace.mean, stream.x_true)[-20:].max()
         return jax.vmap(run)(jax.random.split(jax.random.key(7), 16))
 
@@ -321,8 +323,9 @@ def test_misheard_name_does_not_capture_the_cloud_a_correct_one_helps(world, str
 
         def run(key):
             _, trace = mcl(key, start, stream.u, stream.z, tempered, NOISE, grid=world,
-                           extra=concept_log_likelihood, extra_data=spoken,
-                           extra_params=speech_evidence(theta, epsilon, conditional))
+                           extra_data=spoken,
+                           extra=Partial(concept_log_likelihood,
+                                         speech_evidence(theta, epsilon, conditional)))
             e = localization_error(trace.mean, stream.x_true)
             return e[s], e[-20:].max()
         return jax.vmap(run)(jax.random.split(jax.random.key(3), 8))
@@ -368,7 +371,7 @@ def test_concept_proposal_replaces_particles_only_where_the_cloud_disagrees(stre
     start = particles_at(stream.x0, 1000)
     _, plain = mcl(jax.random.key(2), start, stream.u, stream.z, model, NOISE)
     _, hooked = mcl(jax.random.key(2), start, stream.u, stream.z, model, NOISE,
-                    propose=concept_proposal, propose_params=params, propose_data=spoken)
+                    propose=Partial(concept_proposal, params), propose_data=spoken)
     injected = np.asarray(hooked.injected)
     assert injected.max() < 0.02 and injected[np.asarray(~spoken.heard)].max() == 0.0
     np.testing.assert_array_equal(np.asarray(hooked.mean[:5]), np.asarray(plain.mean[:5]))

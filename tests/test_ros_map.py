@@ -8,7 +8,8 @@ import pytest
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.robot.grid import make_grid, world_to_cell
-from spcoa_jax.world.ros_map import parse_map_yaml, read_pgm, read_ros_map, write_ros_map
+from spcoa_jax.world.ros_map import (load_ros_map, parse_map_yaml, read_pgm, read_ros_map,
+                                     write_ros_map)
 
 
 def write_map(folder, pixels, yaml_extra="", maxval=255, ascii_pgm=False, name="m"):
@@ -172,6 +173,21 @@ def test_missing_image_file(tmp_path):
     path = write_map(tmp_path, PIXELS)
     (tmp_path / "m.pgm").unlink()
     _error(path, "m.yaml", "line 1", "key 'image'", "not found")
+
+
+@pytest.mark.parametrize("image", ["/home/akira/maps/m.pgm", "C:\\maps\\m.pgm", "old/m.pgm"])
+def test_image_path_of_another_machine_is_read_beside_the_yaml(tmp_path, image):
+    path = write_map(tmp_path, PIXELS)
+    ref = load_ros_map(path)
+    assert ref.note is None and ref.image == tmp_path / "m.pgm"
+    path.write_text(path.read_text().replace("image: m.pgm", f"image: '{image}'"))
+    moved = load_ros_map(path)
+    assert moved.image == tmp_path / "m.pgm"
+    assert image in moved.note and "read m.pgm beside the YAML" in moved.note
+    for a, b in zip(ref.grid, moved.grid):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    (tmp_path / "m.pgm").unlink()
+    _error(path, "line 1", "key 'image'", "not found", "nor m.pgm beside the YAML")
 
 
 def test_bad_mode(tmp_path):

@@ -266,22 +266,21 @@ def test_short_readings_favour_a_reading_before_the_wall_over_one_through_it(box
 
 
 def test_a_problem_with_short_readings_weights_by_them(box):
-    from spcoa_jax.localize.problem import sensor_model, world_problem
+    from spcoa_jax.errors import SpcoaError
+    from spcoa_jax.localize.problem import tuned, world_problem
 
     problem = world_problem("room", 0)
-    short = problem._replace(short=short_params(0.1, 0.5, 0.1),
-                             ranges=range_lookup(problem.grid, problem.sensor, headings=36))
-    model = sensor_model(short)
-    assert isinstance(model, ShortReadings)
+    short = problem._replace(model=ShortReadings(
+        problem.model, range_lookup(problem.grid, problem.sensor, headings=36),
+        short_params(0.1, 0.5, 0.1)))
     z, x = problem.stream.z[10], problem.stream.x_true[10:11]
-    ll = float(model.log_likelihood(z, x)[0])
-    assert np.isfinite(ll) and ll != float(sensor_model(problem).log_likelihood(z, x)[0])
-    with pytest.raises(ValueError, match="not both"):
-        sensor_model(short._replace(beam_skip=(0.1, 0.5, 0.9)))
-    filtered = sensor_model(short._replace(distance_filter=jnp.float32(0.5)))
-    assert isinstance(filtered, DistanceFilter) and isinstance(filtered.short, ShortReadings)
-    with pytest.raises(ValueError, match="short readings"):
-        sensor_model(problem._replace(distance_filter=jnp.float32(0.5)))
+    ll = float(short.model.log_likelihood(z, x)[0])
+    assert np.isfinite(ll) and ll != float(problem.model.log_likelihood(z, x)[0])
+    # beam skipping belongs to the plain field: a problem with short readings has none to tune
+    with pytest.raises(SpcoaError, match="skips no beams"):
+        tuned(short, min_explained=0.5)
+    filtered = DistanceFilter(short.model, jnp.float32(0.5))
+    assert np.isfinite(float(filtered.log_likelihood(z, x)[0]))
 
 
 def test_distance_filter_p_short_matches_the_mixture_posterior(box):

@@ -7,7 +7,8 @@ import pytest
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.robot.grid import free_mask, world_to_cell
-from spcoa_jax.world.spcodataset import interpolate_truth, load_spcodataset
+from spcoa_jax.world.sigverse import interpolate_truth
+from spcoa_jax.world.spcodataset import load_spcodataset
 
 # romaji syllables of the SIGVerseV2 place names -> hiragana, longest match first
 KANA = {"chi": "ち", "fa": "ふぁ", "ge": "げ", "ka": "か", "te": "て", "bu": "ぶ", "ru": "る",

@@ -8,7 +8,8 @@ from kernels.edit_distance import levenshtein_batch
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.htk import read_slf, write_slf
 from spcoa_jax.speech.lattice import best_path, oracle_errors
-from spcoa_jax.speech.openfst import read_lattice_dir, read_openfst, write_openfst, write_symbols
+from spcoa_jax.speech.lattice_folder import read_lattice_dir
+from spcoa_jax.speech.openfst import read_openfst, write_openfst, write_symbols
 from spcoa_jax.speech.par import _pad
 from spcoa_jax.speech.recognizer import channel, confusion_matrix, recognize
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_kana, vowel

@@ -1,39 +1,73 @@
 """``spcoa bench NAME --json``: each benchmark prints one JSON line of throughput numbers.
 
-A benchmark module exposes ``add_arguments(parser)`` and ``run(args) -> dict``; timings exclude
-compilation (every benchmark runs its jitted function once before the clock starts).
+A benchmark is a library function whose keyword arguments are its options here and which
+returns a dict; timings exclude compilation (every benchmark runs its jitted function once
+before the clock starts).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import inspect
 import json
 
 import jax
 
-from spcoa_jax.cli import _is_missing_part
+from spcoa_jax.concepts.bench import gibbs_throughput
+from spcoa_jax.concepts.gibbs import SAMPLERS
+from spcoa_jax.localize.bench import mcl_throughput
+from spcoa_jax.speech.bench import segment_throughput
+
+
+def _mcl_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--particles", type=int, default=100_000)
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--lag", type=int, default=0, help="fixed-lag smoothing lag (0 = off)")
+    p.add_argument("--map-scale", type=int, default=1,
+                   help="tile the map S x S and start the particles uniform over it")
+
+
+def _segment_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--iterations", type=int, default=100)
+    p.add_argument("--utterances", type=int, default=90,
+                   help="corpus size: SIGVerseV2's 90 sentences repeated, each copy recognized afresh")
+    p.add_argument("--beam", type=float, default=None, help="candidate-word beam (default: gibbs's)")
+    p.add_argument("--type-moves", type=int, default=0, help="type-based proposals after each sweep")
+
+
+def _gibbs_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--chains", type=int, default=1000)
+    p.add_argument("--N", type=int, default=90)
+    p.add_argument("--L", type=int, default=50)
+    p.add_argument("--K", type=int, default=50)
+    p.add_argument("--V", type=int, default=200)
+    p.add_argument("--iterations", type=int, default=20)
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--resample-x", action="store_true",
+                   help="include eq. 21's position draw in every sweep")
+    p.add_argument("--sampler", default="blocked", choices=SAMPLERS,
+                   help="how C_t is drawn (see spcoa_jax/concepts/gibbs.py)")
+
 
 BENCHMARKS = {
-    "mcl": "spcoa_jax.localize.bench",
-    "segment": "spcoa_jax.speech.bench",
-    "gibbs": "spcoa_jax.concepts.bench",
+    "mcl": (mcl_throughput, _mcl_options,
+            "MCL throughput: the likelihood-field model in the full MCL scan on the built-in room"),
+    "segment": (segment_throughput, _segment_options,
+                "utterance-iterations per second of the lattice word discovery"),
+    "gibbs": (gibbs_throughput, _gibbs_options,
+              "Gibbs chain-iterations per second on synthetic data"),
 }
+"""Benchmark name → (its function, its options, help)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="benchmark", required=True)
-    for name, module_name in BENCHMARKS.items():
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as err:
-            if _is_missing_part(err, module_name):
-                continue
-            raise
-        p = sub.add_parser(name, help=(module.__doc__ or name).splitlines()[0])
+    for name, (function, options, help_text) in BENCHMARKS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
         p.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
-        module.add_arguments(p)
-        p.set_defaults(_bench=module.run)
+        options(p)
+        p.set_defaults(_bench=function)
 
 
 def device_name() -> str:
@@ -42,6 +76,7 @@ def device_name() -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    result = {"benchmark": args.benchmark, **args._bench(args), "device": device_name()}
+    options = {k: getattr(args, k) for k in inspect.signature(args._bench).parameters}
+    result = {"benchmark": args.benchmark, **args._bench(**options), "device": device_name()}
     print(json.dumps(result))
     return 0

@@ -9,19 +9,15 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
+from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.localize.concept_mcl import (SPEECH_EPSILON, ConceptProposal, Utterances,
-                                            concept_log_likelihood, speech_evidence, utterances)
-from spcoa_jax.localize.concept_mcl import concept_proposal as concept_proposal_hook
-from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, SIGVERSE_BEAM_SKIP,
-                                        SIGVERSE_TRACKING, SIGVERSE_WEIGHT, Problem, arrays_only,
-                                        data_problem, sensor_model, stack, tuned,
-                                        world_problem)
-from spcoa_jax.robot.sensor import likelihood_field_params
-from spcoa_jax.metrics import ear, localization_error
+from spcoa_jax.localize.concept_mcl import speech_evidence, utterances
+from spcoa_jax.localize.mcl import MCLConfig
+from spcoa_jax.localize.presets import CONCEPT_MCL, SIGVERSE_V2
+from spcoa_jax.localize.problem import (arrays_only, data_problem, stack, tuned, world_problem,
+                                        world_test_problem)
+from spcoa_jax.localize.run import localize, summarize
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,111 +63,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --concepts: weight particles at a name by p(O_t | x, Θ) "
                         "(conditional, the default) or by eq. 23 as printed, p(O_t, x | Θ), "
                         "which also pulls the cloud onto the teaching positions at every name")
-    parser.add_argument("--speech-epsilon", type=float, default=SPEECH_EPSILON, metavar="EPS",
+    parser.add_argument("--speech-epsilon", type=float, default=CONCEPT_MCL.speech.epsilon,
+                        metavar="EPS",
                         help="with --concepts: probability that a heard name is misrecognized "
                         "and says nothing of the place (weight (1-ε) p(O_t | x, Θ) + ε p(O_t | Θ); "
-                        f"default {SPEECH_EPSILON})")
+                        f"default {CONCEPT_MCL.speech.epsilon})")
     parser.add_argument("--baseline", action="store_true",
                         help="with --concepts: also run plain MCL with the same keys and report "
                         "it under 'plain'")
     parser.add_argument("--scan-weight", type=float, metavar="W",
                         help="weight of a scan's log-likelihood instead of the setting's "
-                        f"(SIGVerseV2: {SIGVERSE_TRACKING['weight']:g} from the known pose, "
-                        f"{SIGVERSE_WEIGHT:g} with --global; built-in: 1)")
+                        f"(SIGVerseV2: {SIGVERSE_V2.tracking.scan_weight:g} from the known pose, "
+                        f"{SIGVERSE_V2.global_localization.scan_weight:g} with --global; "
+                        "built-in: 1)")
     parser.add_argument("--noise-scale", type=float, metavar="S",
                         help="multiply the setting's odometry noise α1..α4 by S")
     parser.add_argument("--min-explained", type=float, metavar="F",
                         help="with --data: beam skipping's threshold (skip a beam that fewer than "
                         "this fraction of the particles explain; default "
-                        f"{SIGVERSE_BEAM_SKIP['min_explained']:g})")
+                        f"{SIGVERSE_V2.beam_skip.min_explained:g})")
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
-
-
-@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal",
-                                   "speech_epsilon", "conditional"))
-def localize(key, problem: Problem, theta=None, spoken: Utterances | None = None, *,
-             num_particles: int, config: MCLConfig, global_start: bool,
-             concept_proposal: float = 0.0, speech_epsilon: float = SPEECH_EPSILON,
-             conditional: bool = True):
-    """One MCL run of ``problem`` → (filtered errors [T], smoothed errors [T]); with learned
-    concepts ``theta`` and the utterances ``spoken``, concept-aided MCL, which with
-    ``concept_proposal`` > 0 also replaces up to that fraction of the particles at each
-    utterance by draws from p(x | O_t, Θ) (:func:`concept_mcl.concept_proposal`)."""
-    k_run, start = test_run_start(key, problem, num_particles, global_start)
-    model = sensor_model(problem)
-    _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, model, problem.noise,
-                   test_run_config(config, global_start), grid=problem.grid,
-                   **concept_hooks(theta, spoken, concept_proposal, speech_epsilon, conditional))
-    x_true = problem.stream.x_true
-    return localization_error(trace.mean, x_true), localization_error(trace.smoothed, x_true)
-
-
-def test_run_start(key, problem: Problem, num_particles: int, global_start: bool):
-    """(the run's MCL key, its initial particles): uniform over free space (global
-    localization) or all at the known start pose; one split of ``key``, so every consumer of a
-    run's key (:func:`localize`, the runner's Fig. 11 re-runs) starts from the same cloud."""
-    k_init, k_run = jax.random.split(key)
-    if global_start:
-        return k_run, particles_uniform(k_init, problem.grid, num_particles)
-    return k_run, particles_at(problem.stream.x0, num_particles)
-
-
-def test_run_config(config: MCLConfig, global_start: bool) -> MCLConfig:
-    """The test run's MCL settings: a globally localizing filter has no known pose to hold on
-    to, so it restarts when its cloud has left the free cells (``MCLConfig.restart_lost``)."""
-    return config._replace(restart_lost=True) if global_start else config
-
-
-def concept_hooks(theta, spoken, concept_proposal: float = 0.0,
-                  speech_epsilon: float = SPEECH_EPSILON, conditional: bool = True) -> dict:
-    """``mcl``'s hook keywords for concept-aided MCL (none with ``theta`` None): the speech
-    likelihood of :func:`concept_mcl.concept_log_likelihood` and, with ``concept_proposal`` > 0,
-    the proposal of :func:`concept_mcl.concept_proposal`."""
-    if theta is None:
-        return {}
-    hooks = dict(extra=concept_log_likelihood, extra_data=spoken,
-                 extra_params=speech_evidence(theta, speech_epsilon, conditional))
-    if concept_proposal > 0:
-        hooks.update(propose=concept_proposal_hook, propose_data=spoken,
-                     propose_params=ConceptProposal(theta, jnp.float32(concept_proposal)))
-    return hooks
-
-
-def world_test_problem(world: str, seed: int, trial: int,
-                 beam_stride: int = BUILTIN_BEAM_STRIDE) -> Problem:
-    """Trial ``trial`` of the localization test run of built-in world ``seed``
-    (:func:`spcoa_jax.world.scenario.make_test_trial`), as :func:`world_problem` builds a
-    teaching run: every ``beam_stride``-th beam, the held-out phrase at each visit."""
-    from spcoa_jax.world.scenario import make_test_trial
-
-    t = make_test_trial(world, seed, trial)
-    sensor = t.sensor._replace(angles=t.sensor.angles[::beam_stride])
-    stream = t.stream._replace(z=t.stream.z[:, ::beam_stride])
-    return Problem(t.grid, sensor, likelihood_field_params(**BUILTIN_LF), t.odometry_noise,
-                   stream, t.teach_steps, np.ones(t.stream.u.shape[0], bool), t.sentences)
-
-
-def summarize(err, err_smoothed, valid, teach_steps) -> dict:
-    """The command's metrics for a batch of trials ([S, T] errors) and their means over trials."""
-    err, err_smoothed = np.asarray(err), np.asarray(err_smoothed)
-    per_trial = {
-        "mean_error_m": [float(e[v].mean()) for e, v in zip(err, valid)],
-        "EAR": [float(ear(e[v])) for e, v in zip(err, valid)],
-        # the fixed-lag smoothed trajectory (each step seen ``lag`` steps later; the last ``lag``
-        # steps with what data remained): an offline estimate, not the filter's e_t
-        "smoothed_mean_error_m": [float(e[v].mean()) for e, v in zip(err_smoothed, valid)],
-        "smoothed_EAR": [float(ear(e[v])) for e, v in zip(err_smoothed, valid)],
-        "filtered_teaching_error_m": [float(e[t].mean()) for e, t in zip(err, teach_steps)],
-        "smoothed_teaching_error_m": [float(e[t].mean()) for e, t in zip(err_smoothed, teach_steps)],
-        # at teaching steps a dataset's truth is exact (SIGVerseV2's is interpolated elsewhere)
-        "filtered_teaching_EAR": [float(ear(e[t])) for e, t in zip(err, teach_steps)],
-        "smoothed_teaching_EAR": [float(ear(e[t])) for e, t in zip(err_smoothed, teach_steps)],
-    }
-    out = {k: float(np.mean(v)) for k, v in per_trial.items()}
-    out["steps"] = int(valid.sum(axis=1).max())
-    out["trials"] = int(err.shape[0])
-    out["per_trial"] = per_trial
-    return out
 
 
 def main(args: argparse.Namespace) -> int:
@@ -187,14 +98,10 @@ def main(args: argparse.Namespace) -> int:
                          "worlds use the plain field)")
     run = jax.vmap(partial(localize, num_particles=args.particles, config=config,
                            global_start=args.global_start,
-                           concept_proposal=args.concept_proposal,
-                           speech_epsilon=args.speech_epsilon,
-                           conditional=args.speech_likelihood == "conditional"),
+                           concept_proposal=args.concept_proposal),
                    in_axes=(0, 0, None, 0))
     theta, vocab, word_weights = None, (), None
     if args.concepts:
-        from spcoa_jax.concepts.store import load_theta
-
         theta, vocab, _, meta = load_theta(args.concepts)
         word_weights = meta.get("word_weights")
     if args.world and args.test_run:
@@ -208,14 +115,16 @@ def main(args: argparse.Namespace) -> int:
     knobs = dict(scan_weight=args.scan_weight, noise_scale=args.noise_scale,
                  min_explained=args.min_explained)
     batch = stack([tuned(p, **knobs) for p in problems])
-    spoken = None
+    evidence = spoken = None
     if theta is not None:
+        evidence = speech_evidence(theta, args.speech_epsilon,
+                                   args.speech_likelihood == "conditional")
         steps = batch.valid.shape[1]
         spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *[
             utterances(steps, t, s, vocab, word_weights)
             for t, s in zip(batch.teach_steps, batch.test_sentences)])
     arrays = arrays_only(batch)
-    err, err_s = run(keys, arrays, theta, spoken)
+    err, err_s = run(keys, arrays, evidence, spoken)
     result = {"source": args.world or str(args.data), "global": args.global_start,
               "particles": args.particles, "lag": args.lag, "ess_threshold": args.ess_threshold,
               "inject": args.inject, "concept_proposal": args.concept_proposal,

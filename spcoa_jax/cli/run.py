@@ -7,6 +7,7 @@ import json
 import sys
 
 from spcoa_jax.experiments.config import load_config, with_value
+from spcoa_jax.experiments.runner import run_experiment
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -20,8 +21,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from spcoa_jax.experiments.runner import run_experiment
-
     config = load_config(args.config, args.overrides)
     if args.trials is not None:
         config = with_value(config, "experiment.trials", args.trials, where="--trials")

@@ -12,15 +12,8 @@ C_t is drawn one of two ways (``sampler``):
   variates and :func:`run_chain` draws W once, given the final indices. It mixes faster: the
   blocked step scores an utterance against a concept through that concept's drawn W_l, which
   for an empty or small concept is a Dir(β0) draw over the whole vocabulary, so utterances
-  rarely move into it. On SIGVerseV2's
-  lattice words (one trial, 16 chains, 100 sweeps) the best collapsed chain reached a log
-  joint of -1704 (median -1741), the best blocked one -1760 (median -1804; the true labelling:
-  -1711). It costs a sequential pass over the data per sweep (``spcoa bench gibbs``, 1,000
-  chains: about 1,200 chain-sweeps/s against the blocked step's 2,500, CPU), and with few
-  chains the better-mixed chains did not raise ARI (ARI_C of lattice words over trials 0, 3,
-  6, 8-16 chains: 0.665 against 0.657); with 64 chains they do (put lattice words first,
-  which Experiment I's config therefore runs, README), at several times the cost of 8 blocked
-  chains, so the library's default stays the paper's blocked step.
+  rarely move into it. It costs a sequential pass over the data per sweep, so the library's
+  default stays the paper's blocked step (history: docs/log.md).
 """
 
 from __future__ import annotations

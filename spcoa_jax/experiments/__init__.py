@@ -1,7 +1,9 @@
 """The experiment layer: a TOML config names what to run (:mod:`.config`), the pipeline runs
-one trial of the paper's method as functions (:mod:`.pipeline`), the runner sweeps trials ×
-conditions into a resumable result folder (:mod:`.runner`), and :mod:`.scale` shards the
-batched work over devices and hosts (its docstring says how to launch several hosts).
+one trial of the paper's method as functions (:mod:`.pipeline`) on teaching data from a
+dataset or a generated world (:mod:`.teaching`), fitting and scoring the concepts as
+``spcoa learn`` does (:mod:`.learning`), the runner sweeps trials × conditions into a
+resumable result folder (:mod:`.runner`), and :mod:`.scale` shards the batched work over
+devices and hosts (its docstring says how to launch several hosts).
 
     from spcoa_jax.experiments.config import load_config
     from spcoa_jax.experiments.runner import run_experiment

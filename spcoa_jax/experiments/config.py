@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech.segment import METHODS
 
-METHODS = ("lattice", "nbest1", "bos")
-"""Word segmentation methods (speech.segment): latticelm, 1-best NPYLM, bag of syllables."""
 MODELS = ("spcoa", "dpm")
 """Spatial-concept models: SpCoA (positions and words) and the words-only DPM baseline."""
 SOURCES = ("room", "floor", "dataset")
@@ -47,6 +47,7 @@ class World:
 @dataclass(frozen=True)
 class Dataset:
     path: str = ""           # SpCoDataset folder; "" = $SPCOA_DATA/SpCoDataset/SIGVerseV2
+    units: str = ""          # unit of its positions files: "m" | "cm"; "" = the layout's own
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,7 @@ class Config:
 
 
 _CHOICES = {
-    "world.source": SOURCES, "teaching.positions": POSITIONS,
+    "world.source": SOURCES, "teaching.positions": POSITIONS, "dataset.units": ("", "m", "cm"),
     "speech.methods": METHODS, "gibbs.models": MODELS,
     "gibbs.select": ("joint", "likelihood", "mi"),
     "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": ("mi", "all"),
@@ -226,9 +227,7 @@ def _check_dataset(config: Config, where) -> Config:
             raise SpcoaError("'dataset' positions need world.source = \"dataset\"", path=where,
                              key="teaching.positions")
         return config
-    from spcoa_jax.data import sigverse_v2
-
-    path = Path(config.dataset.path) if config.dataset.path else sigverse_v2()
+    path = dataset_folder(config)
     if not path.is_dir():
         raise SpcoaError(f"the dataset folder {path} does not exist (give it with "
                          f"--set dataset.path=... or SPCOA_DATA)", path=where, key="dataset.path")
@@ -285,6 +284,4 @@ def to_dict(config: Config) -> dict:
 
 def dataset_folder(config: Config) -> Path:
     """The dataset folder the config names (``dataset.path`` or the SIGVerseV2 default)."""
-    from spcoa_jax.data import sigverse_v2
-
     return Path(config.dataset.path) if config.dataset.path else sigverse_v2()

@@ -12,11 +12,10 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from spcoa_jax.experiments.config import METHODS
 from spcoa_jax.speech.lattice import best_path
 from spcoa_jax.speech.par import par_batch
 from spcoa_jax.speech.recognizer import channel, recognize
-from spcoa_jax.speech.segment import Segmentation, segment
+from spcoa_jax.speech.segment import METHODS, Segmentation, segment
 from spcoa_jax.speech.syllables import kana_to_syllables, romaji_to_syllables
 
 # Stage numbers folded into a trial's key.

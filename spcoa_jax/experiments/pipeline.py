@@ -7,7 +7,7 @@ the held-out test utterances → recognizer → the learned words → concept-ai
 start) against plain MCL → e_t, EAR.
 
 Trial t's key is ``fold_in(root, t)``; every stage folds in a fixed stage number, and every
-condition its index in :data:`~spcoa_jax.experiments.config.METHODS` ×
+condition its index in :data:`~spcoa_jax.speech.segment.METHODS` ×
 :data:`~spcoa_jax.experiments.config.MODELS`, so a condition's numbers do not depend on which
 other conditions or trials run beside it (what makes resuming and sharding exact).
 """
@@ -23,27 +23,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from kernels.contingency import ari
-from spcoa_jax.cli.learn import Teaching, place_name_par
-from spcoa_jax.concepts.dpm import fit_dpm
-from spcoa_jax.concepts.fit import FitResult, fit, selected_state
+from spcoa_jax.concepts.fit import FitResult, selected_state
 from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.experiments.config import METHODS, MODELS, Config, dataset_folder
+from spcoa_jax.experiments.config import MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.cli.localize import concept_hooks, localize, test_run_config, test_run_start
-from spcoa_jax.localize.concept_mcl import SPEECH_EPSILON, Utterances, utterances
+from spcoa_jax.experiments.learning import fit_model
+from spcoa_jax.experiments.teaching import (Teaching, ari_against, dataset_teaching,
+                                            place_name_par, world_teaching)
+from spcoa_jax.localize.concept_mcl import (SpeechEvidence, Utterances, concept_hooks,
+                                            speech_evidence, utterances)
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
-from spcoa_jax.localize.problem import (BUILTIN_BEAM_STRIDE, BUILTIN_LF, Problem, arrays_only,
-                                        data_problem, sensor_model)
-from spcoa_jax.robot.sensor import likelihood_field_params
+from spcoa_jax.localize.problem import Problem, arrays_only, data_problem, stack, trial_problem
+from spcoa_jax.localize.run import localize, test_run_config, test_run_start
 from spcoa_jax.rows import run_rows
-from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words
+from spcoa_jax.speech.segment import METHODS
+from spcoa_jax.speech.syllables import sentence_to_words
+from spcoa_jax.world.scenario import make_trial
+from spcoa_jax.world.spcodataset import load_spcodataset
 
 
 class TrialInput(NamedTuple):
-    """Trial t before learning: its teaching data (``teaching.x`` = the truth, replaced by the
-    estimated positions), the reference words and the stream of its test run."""
+    """Trial t before learning: its teaching data (``teaching.x`` is replaced by the positions
+    ``teaching.positions`` says), the reference words and the stream of its test run."""
 
     teaching: Teaching
     reference: list                  # per sentence, the words as syllable tuples
@@ -74,62 +76,36 @@ def hyper_of(config: Config) -> Hyper:
                  V0=((g.V0, 0.0), (0.0, g.V0)), nu0=g.nu0)
 
 
-def _names_of(groups) -> tuple:
-    """Per label, the distinct names as syllable tuples."""
-    return tuple(tuple(dict.fromkeys(tuple(romaji_to_syllables(n)) for n in g)) for g in groups)
-
-
 class DatasetSource:
     """A SpCoDataset folder, loaded once: every trial shares its stream and sentences."""
 
-    def __init__(self, folder: Path, tracking: bool = False):
-        from spcoa_jax.world.spcodataset import load_spcodataset
-
-        self.data = load_spcodataset(folder)
+    def __init__(self, folder: Path, tracking: bool = False, units: str = ""):
+        self.data = load_spcodataset(folder, units=units or None)
         self.problem = data_problem(folder, tracking=tracking)  # the test run's setting
         self.folder = folder
 
     def trial(self) -> TrialInput:
         d = self.data
-        labels = np.asarray(d.labels)
-        places = (np.unique(np.asarray(d.place_codes), return_inverse=True)[1].astype(np.int32)
-                  if d.place_codes is not None else labels)
         x_true = np.asarray(d.x_true if d.x_true is not None else d.x, np.float32)
-        teaching = Teaching(x_true, d.sentences, labels, places, _names_of(d.place_names))
         reference = [sentence_to_words(s, path=self.folder) for s in d.sentences]
-        return TrialInput(teaching, reference, self.problem, x_true, np.asarray(d.x, np.float32))
+        return TrialInput(dataset_teaching(d), reference, self.problem, x_true,
+                          np.asarray(d.x, np.float32))
 
 
 def world_trial(source: str, key) -> TrialInput:
     """A generated trial of a built-in world (its seed drawn from the trial's key)."""
-    from spcoa_jax.world.layouts import held_out_sentence
-    from spcoa_jax.world.scenario import make_trial
-
     seed = int(jax.random.randint(jax.random.fold_in(key, WORLD), (), 0, 2**31 - 1))
     trial = make_trial(source, seed)
-    labels = np.asarray(trial.labels)
-    groups: list[list[str]] = [[] for _ in range(int(labels.max()) + 1)]
-    for place, label in zip(np.asarray(trial.teach_place), labels):
-        groups[label] += trial.world.place_names[place]
-    x_true = np.asarray(trial.stream.x_true)[trial.teach_steps, :2].astype(np.float32)
-    teaching = Teaching(x_true, trial.sentences, labels, np.asarray(trial.teach_place),
-                        _names_of(groups))
-    # The same problem as localize.problem.world_problem, built from this trial instead of
-    # generating it a second time.
-    stride = BUILTIN_BEAM_STRIDE
-    problem = Problem(trial.grid, trial.sensor._replace(angles=trial.sensor.angles[::stride]),
-                      likelihood_field_params(**BUILTIN_LF), trial.odometry_noise,
-                      trial.stream._replace(z=trial.stream.z[:, ::stride]), trial.teach_steps,
-                      np.ones(trial.stream.u.shape[0], bool),
-                      tuple(held_out_sentence(trial.world.names_kana[n]) for n in trial.teach_name))
-    return TrialInput(teaching, [sentence_to_words(s) for s in trial.sentences], problem, x_true,
-                      None)
+    teaching = world_teaching(trial)
+    return TrialInput(teaching, [sentence_to_words(s) for s in trial.sentences],
+                      trial_problem(trial), teaching.x, None)
 
 
 def make_source(config: Config):
     """A callable trial → TrialInput for the config's world or dataset."""
     if config.world.source == "dataset":
-        source = DatasetSource(dataset_folder(config), tracking=not config.mcl.global_start)
+        source = DatasetSource(dataset_folder(config), tracking=not config.mcl.global_start,
+                               units=config.dataset.units)
         return lambda trial: source.trial()
     return lambda trial: world_trial(config.world.source, trial_key(config, trial))
 
@@ -142,9 +118,8 @@ def mcl_config(config: Config, lag: int = 0) -> MCLConfig:
 @partial(jax.jit, static_argnames=("num_particles", "config"))
 def smoothed_path(key, problem: Problem, *, num_particles: int, config: MCLConfig):
     """[T, 3] fixed-lag smoothed poses of MCL tracking from the known start (the teaching run)."""
-    model = sensor_model(problem)  # with the problem's beam skipping, if it has one (tracking)
     _, trace = mcl(key, particles_at(problem.stream.x0, num_particles), problem.stream.u,
-                   problem.stream.z, model, problem.noise, config)
+                   problem.stream.z, problem.model, problem.noise, config)
     return trace.smoothed
 
 
@@ -156,8 +131,6 @@ def teaching_positions(config: Config, trials: list[int], inputs: list[TrialInpu
         return [i.x_true for i in inputs]
     if how == "dataset":
         return [i.dataset_x for i in inputs]
-    from spcoa_jax.localize.problem import stack
-
     batch = stack([i.problem for i in inputs])
     keys = [jax.random.fold_in(trial_key(config, t), SMOOTH) for t in trials]
     paths = run_rows(smoothed_path, jnp.stack(keys), arrays_only(batch),
@@ -176,19 +149,14 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
     k = jax.random.fold_in(jax.random.fold_in(key, FIT),
                            METHODS.index(method) * len(MODELS) + MODELS.index(model))
     O = np.asarray(heard.segmentation.O, np.float32)
-    if model == "dpm":
-        r = fit_dpm(k, O, hyper, chains=g.chains, iterations=g.iterations, select=g.select,
-                    sampler=g.sampler)
-    else:
-        r = fit(k, jnp.asarray(x), O, hyper, chains=g.chains, iterations=g.iterations,
-                anneal=g.anneal, select=g.select, words=g.words, sampler=g.sampler)
+    r = fit_model(k, x, O, hyper, model, chains=g.chains, iterations=g.iterations,
+                  anneal=g.anneal, select=g.select, words=g.words, sampler=g.sampler)
     s = selected_state(r)
     t = inp.teaching
-    metrics = {"ARI_C": float(ari(s.C, jnp.asarray(t.labels), hyper.L, int(t.labels.max()) + 1)),
-               "PAR_sentence": heard.par_sentence}
+    metrics = {"ARI_C": ari_against(s.C, t.labels, hyper.L), "PAR_sentence": heard.par_sentence}
     theta = s.theta  # log W cut back to the discovered words by fit
     if model == "spcoa":  # the DPM has no position distributions, hence no i_t and no names
-        metrics["ARI_i"] = float(ari(s.i, jnp.asarray(t.places), hyper.K, int(t.places.max()) + 1))
+        metrics["ARI_i"] = ari_against(s.i, t.places, hyper.K)
         metrics["PAR_name"] = float(np.mean(place_name_par(theta, t._replace(x=np.asarray(x)),
                                                            heard.word_syllables)))
     return Learned(r, theta, np.asarray(s.C), np.asarray(s.i),
@@ -232,18 +200,16 @@ def run_key(config: Config, run: Run):
     return jax.random.fold_in(trial_key(config, run.trial), LOCALIZE)
 
 
-@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal",
-                                   "speech_epsilon", "conditional"))
-def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_particles: int,
-                        config: MCLConfig, global_start: bool, concept_proposal: float = 0.0,
-                        speech_epsilon: float = SPEECH_EPSILON, conditional: bool = True):
+@partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal"))
+def utterance_particles(key, problem: Problem, evidence: SpeechEvidence, O, heard, step, *,
+                        num_particles: int, config: MCLConfig, global_start: bool,
+                        concept_proposal: float = 0.0):
     """Fig. 11: the particles of the concept-aided run just before and just after the utterance
     at ``step``. The stream (cut to a window holding ``step``) turns into steps that change
     nothing after step − 1 and after ``step``; with the run's own key this is exactly the
-    state of :func:`~spcoa_jax.cli.localize.localize` at those steps."""
+    state of :func:`~spcoa_jax.localize.run.localize` at those steps."""
     k_run, start = test_run_start(key, problem, num_particles, global_start)
     run_config = test_run_config(config, global_start)
-    model = sensor_model(problem)
     t = jnp.arange(problem.stream.u.shape[0])
 
     def upto(last):
@@ -251,16 +217,15 @@ def utterance_particles(key, problem: Problem, theta, O, heard, step, *, num_par
         u = jnp.where(live[:, None], problem.stream.u, 0.0)
         z = jnp.where(live[:, None], problem.stream.z, problem.sensor.max_range)
         spoken = Utterances(heard & live, O)
-        final, _ = mcl(k_run, start, u, z, model, problem.noise, run_config, grid=problem.grid,
-                       **concept_hooks(theta, spoken, concept_proposal, speech_epsilon,
-                                       conditional))
+        final, _ = mcl(k_run, start, u, z, problem.model, problem.noise, run_config,
+                       grid=problem.grid, **concept_hooks(evidence, spoken, concept_proposal))
         return final
 
     return upto(step - 1), upto(step)
 
 
-def _aided(key, problem: Problem, theta, O, heard, gate=None, **static):
-    return localize(key, problem, theta, Utterances(heard, O, gate), **static)
+def _aided(key, problem: Problem, evidence: SpeechEvidence, O, heard, gate=None, **static):
+    return localize(key, problem, evidence, Utterances(heard, O, gate), **static)
 
 
 def localization_batch(config: Config, runs: list[Run]):
@@ -273,16 +238,12 @@ def localization_batch(config: Config, runs: list[Run]):
     cond would become a select that evaluates eq. 23 for every particle at every step). Runs on
     routes of their own (the built-in worlds' trials) share the union of their schedules as the
     hooks' gate (:class:`~spcoa_jax.localize.concept_mcl.Utterances`) instead."""
-    from spcoa_jax.localize.problem import stack
-
     batch = arrays_only(stack([r.problem for r in runs]))
     steps = batch.stream.u.shape[1]
     keys = jnp.stack([run_key(config, r) for r in runs])
     static = dict(chunk=config.experiment.batch, num_particles=config.mcl.particles,
                   config=mcl_config(config), global_start=config.mcl.global_start,
-                  concept_proposal=config.mcl.concept_proposal,
-                  speech_epsilon=config.mcl.speech_epsilon,
-                  conditional=config.mcl.speech_likelihood == "conditional")
+                  concept_proposal=config.mcl.concept_proposal)
     rows = lambda ks: jax.tree.map(lambda a: a[np.asarray(ks)], (keys, batch))
     plain = [k for k, r in enumerate(runs) if r.theta is None]
     aided = [k for k, r in enumerate(runs) if r.theta is not None]
@@ -292,19 +253,22 @@ def localization_batch(config: Config, runs: list[Run]):
     particles = {}
     if not aided:
         return err, particles
-    thetas = jax.tree.map(lambda *xs: jnp.stack(xs), *[runs[k].theta for k in aided])
+    # ε and the speech term are traced, per run: a new ε reuses the compiled scan
+    evidence = jax.tree.map(lambda *xs: jnp.stack(xs), *[
+        speech_evidence(runs[k].theta, config.mcl.speech_epsilon,
+                        config.mcl.speech_likelihood == "conditional") for k in aided])
     O = jnp.stack([_pad_steps(runs[k].spoken.O, steps) for k in aided])
     heard = np.stack([_pad_steps(runs[k].spoken.heard, steps) for k in aided])
     if (heard == heard[:1]).all():
-        err[aided] = run_rows(_aided, *rows(aided), thetas, O, shared=(heard[0],), **static)[0]
+        err[aided] = run_rows(_aided, *rows(aided), evidence, O, shared=(heard[0],), **static)[0]
     else:
-        err[aided] = run_rows(_aided, *rows(aided), thetas, O, heard,
+        err[aided] = run_rows(_aided, *rows(aided), evidence, O, heard,
                               shared=(heard.any(axis=0),), **static)[0]
     first = np.array([int(runs[k].problem.teach_steps[0]) for k in aided])
     window = min(steps, -(-int(first.max() + 1) // 256) * 256)
     k_cut, cut = rows(aided)
     cut = cut._replace(stream=jax.tree.map(lambda a: a[:, :window] if a.ndim > 2 else a, cut.stream))
-    before, after = run_rows(utterance_particles, k_cut, cut, thetas, O[:, :window],
+    before, after = run_rows(utterance_particles, k_cut, cut, evidence, O[:, :window],
                              jnp.asarray(heard[:, :window]), jnp.asarray(first), **static)
     for j, k in enumerate(aided):
         particles[k] = (jax.tree.map(lambda a: a[j], before), jax.tree.map(lambda a: a[j], after),

@@ -18,6 +18,7 @@ from spcoa_jax.experiments.config import Config
 
 METRICS = ("ARI_C", "ARI_i", "PAR_sentence", "PAR_name", "loc_error_m", "EAR")
 BASELINE = "mcl_baseline"
+"""The plain-MCL condition of results.jsonl and localization.npz."""
 RESULTS = "results.jsonl"
 
 
@@ -80,16 +81,19 @@ def read_results(path: Path) -> list[dict]:
 
 # --- summaries ---------------------------------------------------------------------------
 
+def mean_std(values) -> dict:
+    """{mean, std, n} of a metric's values (float64)."""
+    v = np.asarray(values, np.float64)
+    return {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size)}
+
+
 def summarize(records: list[dict], order: list[str]) -> dict:
     """condition → metric → {mean, std, n} over the trials' lines."""
     out = {}
     for condition in order:
         rows = [r for r in records if r["condition"] == condition]
-        stats = {}
-        for m in METRICS:
-            v = np.array([r[m] for r in rows if m in r], np.float64)
-            if v.size:
-                stats[m] = {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size)}
+        stats = {m: mean_std([r[m] for r in rows if m in r]) for m in METRICS
+                 if any(m in r for r in rows)}
         if stats:
             out[condition] = stats
     return out

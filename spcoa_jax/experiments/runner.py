@@ -38,6 +38,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments import hearing, pipeline, scale
 from spcoa_jax.experiments.config import Config, to_dict, with_value
@@ -50,8 +51,7 @@ from spcoa_jax.metrics import ear
 
 # keys a resume may change: they do not change a number. Not ``batch``: it is also the width of
 # the vmapped MCL chunks, and XLA's code for a vmapped batch depends on its width; global
-# localization amplifies the last-bit differences (SIGVerseV2: one trial's 0.40 m became 1.28 m
-# with batch 2 instead of 5)
+# localization amplifies the last-bit differences (history: docs/log.md)
 _RESUMABLE_KEYS = {"trials", "out", "workers"}
 
 
@@ -261,8 +261,6 @@ def _trial_dir(out: Path, t: int) -> Path:
 
 
 def _save_learning(out: Path, config: Config, tl: TrialLearned) -> None:
-    from spcoa_jax.concepts.store import save_theta
-
     t, inp, x, heard = tl.trial, tl.input, tl.x, tl.heard
     folder = _trial_dir(out, t)
     if not (out / "artifacts" / "map.npz").exists():

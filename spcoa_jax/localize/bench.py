@@ -1,31 +1,22 @@
 """MCL throughput: the likelihood-field model inside the full MCL scan (motion, weighting,
 ESS-triggered resampling) on the built-in room, plus the sensor model alone.
 
-``--map-scale S`` tiles the room's map S × S and starts the particles uniform over the whole
+``map_scale`` = S tiles the room's map S × S and starts the particles uniform over the whole
 tiled map (global localization), so that the likelihood-field lookups really touch a map S² times
 larger: that is what a bigger map costs (the table outgrows the caches), not the tracking case,
 whose particles stay in one corner whatever the map's size."""
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import jax
 import jax.numpy as jnp
 
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.localize.problem import world_problem
+from spcoa_jax.localize.presets import BUILTIN
+from spcoa_jax.localize.problem import field_params, world_problem
 from spcoa_jax.robot.sensor import likelihood_field
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--particles", type=int, default=100_000)
-    parser.add_argument("--steps", type=int, default=50)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--lag", type=int, default=0, help="fixed-lag smoothing lag (0 = off)")
-    parser.add_argument("--map-scale", type=int, default=1,
-                        help="tile the map S x S and start the particles uniform over it")
 
 
 def _best_seconds(fn, repeats: int) -> float:
@@ -44,25 +35,29 @@ def _tiled(grid, scale: int):
     return grid._replace(occupancy=tile(grid.occupancy), unknown=tile(grid.unknown))
 
 
-def run(args: argparse.Namespace) -> dict:
+def mcl_throughput(particles: int = 100_000, steps: int = 50, repeats: int = 3, lag: int = 0,
+                   map_scale: int = 1) -> dict:
+    """Particle-steps and beam evaluations per second of ``steps`` MCL steps of ``particles``
+    particles (best of ``repeats``), with fixed-lag smoothing of ``lag`` steps, on the room's
+    map tiled ``map_scale`` × ``map_scale``; and of the sensor model alone."""
     problem = world_problem("room", 0, beam_stride=1)
     stream = problem.stream
-    u, z = stream.u[: args.steps], stream.z[: args.steps]
-    grid = _tiled(problem.grid, args.map_scale)
-    model = likelihood_field(grid, problem.sensor, problem.lf_params)
-    start = (particles_at(stream.x0, args.particles) if args.map_scale == 1 else
-             particles_uniform(jax.random.key(1), grid, args.particles))
-    config = MCLConfig(lag=args.lag)
+    u, z = stream.u[: steps], stream.z[: steps]
+    grid = _tiled(problem.grid, map_scale)
+    model = likelihood_field(grid, problem.sensor, field_params(BUILTIN.likelihood_field))
+    start = (particles_at(stream.x0, particles) if map_scale == 1 else
+             particles_uniform(jax.random.key(1), grid, particles))
+    config = MCLConfig(lag=lag)
     key = jax.random.key(0)
-    seconds = _best_seconds(lambda: mcl(key, start, u, z, model, problem.noise, config), args.repeats)
+    seconds = _best_seconds(lambda: mcl(key, start, u, z, model, problem.noise, config), repeats)
     sensor_only = jax.jit(lambda z_t, x: model.log_likelihood(z_t, x))
-    sensor_seconds = _best_seconds(lambda: sensor_only(z[0], start.x), args.repeats * 5)
+    sensor_seconds = _best_seconds(lambda: sensor_only(z[0], start.x), repeats * 5)
     steps, beams = int(u.shape[0]), int(z.shape[1])
     return {
-        "particles": args.particles, "beams": beams, "steps": steps, "lag": args.lag,
+        "particles": particles, "beams": beams, "steps": steps, "lag": lag,
         "seconds": seconds,
-        "beam_evals_per_s": args.particles * beams * steps / seconds,
-        "particle_steps_per_s": args.particles * steps / seconds,
-        "sensor_only_beam_evals_per_s": args.particles * beams / sensor_seconds,
-        "map_scale": args.map_scale, "map_cells": int(grid.occupancy.size),
+        "beam_evals_per_s": particles * beams * steps / seconds,
+        "particle_steps_per_s": particles * steps / seconds,
+        "sensor_only_beam_evals_per_s": particles * beams / sensor_seconds,
+        "map_scale": map_scale, "map_cells": int(grid.occupancy.size),
     }

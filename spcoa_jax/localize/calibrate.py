@@ -32,14 +32,11 @@ accumulated over the gap, which to first order in the noise is Gaussian with cov
 gap's end position. Only positions are scored: SIGVerseV2 stores no heading. The heading at a
 gap's start is taken as exact; the loader's is the odometry's turned by the gap before it (the
 heading drift accumulated up to that teaching), so that earlier drift is not counted again as
-this gap's (with the plain odometry heading there, the fitted α2 was 0.055; with the turned
-one, 0.014).
+this gap's. (History: docs/log.md.)
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 from functools import partial
 from typing import NamedTuple
 
@@ -54,7 +51,14 @@ from spcoa_jax.robot.sensor import (LikelihoodFieldParams, RangeSensor, ShortPar
                                        boundary_distance, likelihood_field,
                                        likelihood_field_params, mix_short, ray_caster,
                                        short_params)
+from spcoa_jax.errors import SpcoaError
+from spcoa_jax.localize.presets import SIGVERSE_V2
+from spcoa_jax.localize.problem import field_params
 from spcoa_jax.robot.grid import OccupancyGrid
+from spcoa_jax.world.scenario import make_trial
+from spcoa_jax.world.sigverse import MIN_TRANS
+from spcoa_jax.world.spcodataset import load_spcodataset
+from spcoa_jax.world.stream import Stream
 
 SUPERSAMPLE = 2
 """Fine cells per map cell of the distance field (as :func:`likelihood_field`'s default)."""
@@ -270,7 +274,7 @@ def increment_log_likelihood(x_old: jnp.ndarray, u: jnp.ndarray, x_new: jnp.ndar
     :func:`add_odometry_noise`). The filter's :func:`motion_log_density` takes the variances from
     u instead, as the sampler must; scoring with those makes a step's variance depend on its own
     residual (a straight step whose odometry reads a turn ε gets rotation variance α1 ε²), which
-    drags α1 towards 1 (measured 0.67 for a true 0.05 on the built-in room). Up to that choice
+    drags α1 towards 1. Up to that choice
     this is log p(x_new | x_old, u, α) without its Jacobian (which does not depend on α) and
     without the δtrans < 0 alias (negligible once the robot moves more than a few σ). Known
     motions below ``min_trans`` are rotation-only, as :func:`odometry_increments` makes the
@@ -358,85 +362,83 @@ def fit_motion_segments(u: jnp.ndarray, x: jnp.ndarray, x0: jnp.ndarray, known: 
 
 
 # ----------------------------------------------------------------------------------------------
-# Command
+# Calibration of a source
 
 INIT_NOISE = (0.1, 0.1, 0.1, 0.1)
 """Starting α of the motion fits: larger than any of the project's values, on purpose."""
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--world", choices=["room", "floor"], help="a built-in world trial (exact poses)")
-    source.add_argument("--data", help="a SpCoDataset folder with stream_data/ (e.g. SIGVerseV2)")
-    parser.add_argument("--seed", type=int, default=0, help="trial of the built-in world (default 0)")
-    parser.add_argument("--steps", type=int, default=500, help="Adam steps per fit (default 500)")
-    parser.add_argument("--scans", type=int, default=1000,
-                        help="scans for the sensor fit, evenly spread (default 1000); with --data "
-                             "the teaching steps are used unless --track is given")
-    parser.add_argument("--track", action="store_true",
-                        help="with --data: fit on the interpolated track at every step instead of "
-                             "at the teaching steps only (biased, see the module docstring)")
-    parser.add_argument("--fov-deg", type=float, default=None,
-                        help="initial field of view (default: the source's sensor)")
-    parser.add_argument("--short", action="store_true",
-                        help="fit the likelihood field with short readings (z_short, lambda_short "
-                             "with the rest; sensor.ShortReadings)")
-    parser.add_argument("--range-bias", type=float, default=0.0,
-                        help="with --short: metres past the cast range where the short readings "
-                             "end (ShortParams.range_bias, not fitted; default 0)")
-    parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
+class CalibrationData(NamedTuple):
+    """What a calibration fits to: the map, the initial sensor and field parameters, the stream,
+    the steps whose poses are exact (None: every step's) and the stream's rotation-only
+    threshold (that of its ``odometry_increments``)."""
+
+    grid: OccupancyGrid
+    sensor: RangeSensor
+    init: LikelihoodFieldParams
+    stream: Stream
+    known: np.ndarray | None
+    min_trans: float
 
 
-def _source(args):
-    """(grid, sensor, init params, stream, known steps or None, the stream's rotation-only
-    threshold) of the command's source."""
-    if args.world:
-        from spcoa_jax.world.scenario import make_trial
+def world_calibration_data(world: str, seed: int = 0) -> CalibrationData:
+    """Teaching run ``seed`` of a built-in world: exact poses at every step."""
+    trial = make_trial(world, seed)
+    return CalibrationData(trial.grid, trial.sensor, likelihood_field_params(), trial.stream,
+                           None, 1e-4)
 
-        trial = make_trial(args.world, args.seed)
-        return trial.grid, trial.sensor, likelihood_field_params(), trial.stream, None, 1e-4
-    from spcoa_jax.errors import SpcoaError
-    from spcoa_jax.localize.problem import SIGVERSE_LF
-    from spcoa_jax.world.spcodataset import MIN_TRANS, load_spcodataset
 
-    data = load_spcodataset(args.data)
+def dataset_calibration_data(path, track: bool = False) -> CalibrationData:
+    """A SpCoDataset stream (SIGVerseV2's), from the preset's field parameters: poses exact at
+    the teaching steps, or with ``track`` the interpolated track at every step (biased, see the
+    module docstring)."""
+    data = load_spcodataset(path)
     if data.stream is None or data.teach_steps is None:
-        raise SpcoaError("expected stream_data/ and teaching steps to calibrate on", path=args.data)
-    known = None if args.track else np.unique(np.asarray(data.teach_steps))
-    return (data.grid, data.sensor, likelihood_field_params(**SIGVERSE_LF), data.stream, known,
-            MIN_TRANS)
+        raise SpcoaError("expected stream_data/ and teaching steps to calibrate on", path=path)
+    known = None if track else np.unique(np.asarray(data.teach_steps))
+    return CalibrationData(data.grid, data.sensor, field_params(SIGVERSE_V2.likelihood_field),
+                           data.stream, known, MIN_TRANS)
 
 
-def main(args: argparse.Namespace) -> int:
-    grid, sensor, init, stream, known, min_trans = _source(args)
-    if args.fov_deg is not None:
+def calibrate(data: CalibrationData, *, steps: int = 500, scans: int = 1000,
+              fov_deg: float | None = None, short: bool = False, range_bias: float = 0.0) -> dict:
+    """Fit the sensor and motion models to ``data`` → the fitted values and the log-likelihoods
+    before and after, as ``spcoa calibrate`` prints them.
+
+    The sensor fit uses the known steps, or ``scans`` steps spread evenly over a stream known at
+    every step; the motion fit the pairs of consecutive steps, or the gaps between known steps.
+    ``fov_deg`` sets the initial field of view; ``short`` fits the likelihood field with short
+    readings, ending them ``range_bias`` m past the cast range (not fitted)."""
+    grid, sensor, init, stream, known, min_trans = data
+    if fov_deg is not None:
         _, centre, unit = _geometry(sensor)
-        sensor = sensor._replace(angles=centre + np.deg2rad(args.fov_deg) * unit)
+        sensor = sensor._replace(angles=centre + np.deg2rad(fov_deg) * unit)
     T = stream.u.shape[0]
-    scans = known if known is not None else np.unique(np.linspace(0, T - 1, min(args.scans, T)).astype(int))
-    z, x = stream.z[scans], stream.x_true[scans]
+    chosen = known if known is not None else np.unique(np.linspace(0, T - 1, min(scans, T)).astype(int))
+    z, x = stream.z[chosen], stream.x_true[chosen]
     short_data = {}
-    if args.short:
-        params, short, fitted, before, after = fit_short_sensor(
-            grid, z, x, sensor, init, short_params(range_bias=args.range_bias), steps=args.steps)
-        short_data = {"z_short": float(short.z_short), "lambda_short": float(short.lambda_short),
-                      "range_bias": float(short.range_bias)}
+    if short:
+        params, fitted_short, fitted, before, after = fit_short_sensor(
+            grid, z, x, sensor, init, short_params(range_bias=range_bias), steps=steps)
+        short_data = {"z_short": float(fitted_short.z_short),
+                      "lambda_short": float(fitted_short.lambda_short),
+                      "range_bias": float(fitted_short.range_bias)}
     else:
-        params, fitted, before, after = fit_sensor(grid, z, x, sensor, init, steps=args.steps)
+        params, fitted, before, after = fit_sensor(grid, z, x, sensor, init, steps=steps)
     noise0 = make_noise(*INIT_NOISE)
     if known is None:
         x_old = jnp.concatenate([stream.x0[None], stream.x_true[:-1]])
-        motion = fit_motion(x_old, stream.u, stream.x_true, noise0, steps=args.steps,
+        motion = fit_motion(x_old, stream.u, stream.x_true, noise0, steps=steps,
                             min_trans=min_trans)
         motion_data = {"motion_fit": "per step", "motion_pairs": int(T)}
     else:
         motion = fit_motion_segments(stream.u, stream.x_true, stream.x0, jnp.asarray(known),
-                                     noise0, steps=args.steps)
+                                     noise0, steps=steps)
         motion_data = {"motion_fit": "gaps between known positions", "motion_pairs": int(len(known) - 1)}
     z_hit, z_rand, z_max, sigma = (float(v) for v in params)
     fov, centre, _ = _geometry(fitted)
-    result = {
-        "source": args.world or str(args.data), "scans": int(len(scans)), "beams": int(z.shape[1]),
+    return {
+        "scans": int(len(chosen)), "beams": int(z.shape[1]),
         "z_hit": z_hit, "z_rand": z_rand, "z_max": z_max, "sigma_hit": sigma, **short_data,
         "fov_deg": float(np.rad2deg(fov)), "angle_offset_deg": float(np.rad2deg(centre)),
         "sensor_offset_x_m": float(fitted.offset[0]),
@@ -449,5 +451,3 @@ def main(args: argparse.Namespace) -> int:
         "motion_log_lik_before": float(motion.log_lik_before),
         "motion_log_lik_after": float(motion.log_lik_after),
     }
-    print(json.dumps(result))
-    return 0

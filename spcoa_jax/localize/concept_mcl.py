@@ -1,33 +1,29 @@
 """Concept-aided MCL (the paper's Algorithm 2 with eq. 23): when an utterance is heard, each
 particle's weight is multiplied by p(O_t | x_t, Θ) of the learned spatial concepts.
 
-It plugs into :func:`spcoa_jax.localize.mcl.mcl` through the extra-likelihood hook, so MCL
-itself knows nothing of words.
+It plugs into :func:`spcoa_jax.localize.mcl.mcl` through the hooks (:func:`concept_hooks`), so
+MCL itself knows nothing of words.
 
 The weight is by default the proper conditional p(O_t | x_t, Θ) = Σ_l p(O_t | W_l)
 p(C_t = l | x_t, Θ), the likelihood that eq. 22 and line 7 of Algorithm 2 multiply in; eq. 23
 as printed (``conditional=False``) is the joint p(O_t, x_t | Θ) = p(O_t | x_t, Θ) p(x_t | Θ),
 whose extra factor, the density of the teaching positions, is a position prior that it
-multiplies in again at every utterance whatever was heard: 6-12 nats between a particle on a
-learned Gaussian and one elsewhere on SIGVerseV2, where those Gaussians are tight (σ 0.12-0.25 m
-across) and sit at the dataset's x_To, 0.24 m on average from the robot's true positions. In
-global localization the few particles at the true pose (8 of 1,000 at the first name of trial 7)
-lie off the Gaussians' centres, lose to particles on them with wrong headings, which the scans
-then remove, and with no particle left at the truth the cloud stays on a wrong place (5.5 m).
-The conditional is flat over a place's region and scores only what the words say: it tells
-which place, not where in it (the joint's precision when the name and the cloud agree is left to
-the scans). With ``epsilon`` > 0 the heard words may also be misrecognized ones that say nothing
-of the place (:func:`~spcoa_jax.concepts.likelihood.log_p_O_given_x`), which bounds what one
-name can take from any particle. Both change only the likelihood that line 7 of Algorithm 2
-multiplies in; ``conditional=False, epsilon=0`` is the paper's eq. 23 as printed.
+multiplies in again at every utterance whatever was heard. Where the learned Gaussians are
+tight and sit off the robot's true positions, that prior takes the particles at the true pose
+in a global localization, and the cloud stays on a wrong place. The conditional is flat over a
+place's region and scores only what the words say: it tells which place, not where in it.
+With ``epsilon`` > 0 the heard words may also be misrecognized ones that say nothing of the
+place (:func:`~spcoa_jax.concepts.likelihood.log_p_O_given_x`), which bounds what one name can
+take from any particle. Both change only the likelihood that line 7 of Algorithm 2 multiplies
+in; ``conditional=False, epsilon=0`` is the paper's eq. 23 as printed. Both are traced values
+(:class:`SpeechEvidence`), so a new ε reuses the compiled scan.
 
 Beyond Algorithm 2, :func:`concept_proposal` (the proposal hook) also puts a fraction of the
 particles where the name says the robot is, drawn from p(x | O_t, Θ) with a uniform heading
 (sensor-resetting localization). Reweighting alone cannot recover from a uniform start: the
 scans of the first steps collapse the cloud onto one mode, often a wrong one, whose best
-particles outscore those of the others by 5-25 nats of sensor log-likelihood, against the
-~4.5 nats a name adds; once no particle is left near the true place, no reweighting brings
-one back.
+particles outscore those of the others by far more than a name adds; once no particle is left
+near the true place, no reweighting brings one back. (History: docs/log.md.)
 """
 
 from __future__ import annotations
@@ -38,9 +34,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import logsumexp
+from jax.tree_util import Partial
 
 from spcoa_jax.concepts.hyper import Theta
 from spcoa_jax.concepts.likelihood import log_p_O_given_x, sample_x_given_O
+from spcoa_jax.localize.presets import CONCEPT_MCL
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
 
@@ -68,7 +66,7 @@ def _when_heard(data_t: Utterances, heard_value, silent_value):
     return jax.lax.cond(data_t.gate, masked, silent_value)
 
 
-def bag_of_words(sentence: str, vocab: tuple[str, ...]) -> np.ndarray:
+def known_word_counts(sentence: str, vocab: tuple[str, ...]) -> np.ndarray:
     """O_{t,B} [V] of a recognized sentence (words separated by spaces) over the learned
     vocabulary. Words are matched as written (kana vocabularies from transcripts) or through
     their romaji (vocabularies discovered from lattices); unknown words are not in the robot's
@@ -93,22 +91,11 @@ def utterances(steps: int, heard_steps, sentences, vocab, word_weights=None) -> 
     O = np.zeros((steps, len(vocab)), np.float32)
     heard = np.zeros(steps, bool)
     for step, sentence in zip(np.asarray(heard_steps), sentences):
-        O[step] += bag_of_words(sentence, vocab)
+        O[step] += known_word_counts(sentence, vocab)
         heard[step] = True
     if word_weights is not None:
         O = O * np.asarray(word_weights, np.float32)[None, :]
     return Utterances(jnp.asarray(heard), jnp.asarray(O))
-
-
-SPEECH_EPSILON = 0.1
-"""Default ε: the probability that a heard name is misrecognized and says nothing of the place.
-At 0.1 a name takes at most log(1 + 9 · max_l p(O_t | W_l) / p(O_t | Θ)) nats from any particle.
-Chosen between 0 and 0.1 on the 10 trials of ``configs/sigverse_v2.toml`` with their saved Θ
-(global start): 0 left 1 lattice, 1 nbest1 and 2 bos runs on a wrong place, 0.1 one nbest1 run
-(2.3 m) and the bos run of the trial where plain MCL also fails (mean error lattice / nbest1 / bos
-0.95 / 0.52 / 1.21 m with 0, 0.45 / 0.69 / 0.87 m with 0.1, plain 1.01 m), an earlier version of
-that config. It now learns with 64 collapsed chains and runs ε = 0.5: with that Θ, 0.1 left one
-lattice run 4.04 m off (README, Experiment I)."""
 
 
 class SpeechEvidence(NamedTuple):
@@ -121,18 +108,19 @@ class SpeechEvidence(NamedTuple):
     conditional: jnp.ndarray
 
 
-def speech_evidence(theta: Theta, epsilon: float = SPEECH_EPSILON,
-                    conditional: bool = True) -> SpeechEvidence:
-    """The hook's parameters from Θ and the two options (defaults: the conditional, ε = 0.1)."""
-    return SpeechEvidence(theta, jnp.float32(epsilon), jnp.bool_(conditional))
+def speech_evidence(theta: Theta, epsilon=CONCEPT_MCL.speech.epsilon,
+                    conditional=True) -> SpeechEvidence:
+    """The hook's parameters from Θ and the two options (floats or traced arrays; defaults: the
+    conditional, the preset's ε)."""
+    return SpeechEvidence(theta, jnp.asarray(epsilon, jnp.float32), jnp.asarray(conditional, bool))
 
 
 def concept_log_likelihood(params: SpeechEvidence, data_t: Utterances, x):
-    """The MCL hook (pass as ``extra`` with ``extra_params=speech_evidence(theta, ...)``):
-    log p(O_t | x_t, Θ) (eq. 23, conditional or joint, robust with ε) at steps with speech, 0
-    elsewhere. A ``lax.cond``, so silent steps cost nothing (under ``vmap`` only while its
-    predicate, ``heard`` or the shared ``gate``, is not batched: a batched one turns it into a
-    select)."""
+    """The MCL hook (pass ``Partial(concept_log_likelihood, speech_evidence(theta, ...))`` as
+    ``extra``): log p(O_t | x_t, Θ) (eq. 23, conditional or joint, robust with ε) at steps with
+    speech, 0 elsewhere. A ``lax.cond``, so silent steps cost nothing (under ``vmap`` only while
+    its predicate, ``heard`` or the shared ``gate``, is not batched: a batched one turns it into
+    a select)."""
     return _when_heard(
         data_t,
         lambda: log_p_O_given_x(params.theta, data_t.O, x[:, :2], params.conditional,
@@ -149,8 +137,8 @@ class ConceptProposal(NamedTuple):
 
 
 def concept_proposal(params: ConceptProposal, data_t: Utterances, key, x, log_w):
-    """The MCL proposal hook (pass as ``propose`` with ``propose_params=ConceptProposal(...)``
-    and ``propose_data`` the utterances): at a step with speech, poses whose position is drawn
+    """The MCL proposal hook (pass ``Partial(concept_proposal, ConceptProposal(...))`` as
+    ``propose`` and the utterances as ``propose_data``): at a step with speech, poses whose position is drawn
     from p(x | O_t, Θ) and heading uniform, to replace ``fraction · (1 - a)`` of the particles.
 
     a = min(1, E_bel[p(O_t, x | Θ)] / E_fresh[p(O_t, x | Θ)]) is how well the current cloud
@@ -173,3 +161,18 @@ def concept_proposal(params: ConceptProposal, data_t: Utterances, key, x, log_w)
 
     # silent steps replace nothing (a cond, as in concept_log_likelihood)
     return _when_heard(data_t, fresh, lambda: (x, jnp.zeros((), x.dtype)))
+
+
+def concept_hooks(evidence: SpeechEvidence | None, spoken: Utterances | None,
+                  fraction: float = 0.0) -> dict:
+    """:func:`~spcoa_jax.localize.mcl.mcl`'s hook keywords for concept-aided MCL (none with
+    ``evidence`` None): the speech likelihood :func:`concept_log_likelihood` of the utterances
+    ``spoken`` and, with ``fraction`` > 0, the proposal :func:`concept_proposal`."""
+    if evidence is None:
+        return {}
+    hooks = dict(extra=Partial(concept_log_likelihood, evidence), extra_data=spoken)
+    if fraction > 0:
+        hooks.update(propose=Partial(concept_proposal,
+                                     ConceptProposal(evidence.theta, jnp.float32(fraction))),
+                     propose_data=spoken)
+    return hooks

@@ -6,6 +6,11 @@ concept-aided MCL multiplies in p(O_t | x_t, Θ), eq. 23), records the estimates
 when the effective sample size falls below a threshold. With ``lag > 0`` the fixed-lag smoother
 rides along in the carry. Batching over trials is ``jax.vmap`` over :func:`mcl`.
 
+A hook (:class:`LogLikelihoodHook`, :class:`ProposalHook`) is a ``jax.tree_util.Partial`` of a
+module-level function and its parameters: the function selects compiled code, the parameters
+(Θ, ε, ...) are traced, so new values reuse the compiled scan. Its per-step data (leading axis
+T) is passed beside it and sliced by the scan.
+
 Recovery (``MCLConfig.inject``) is augmented MCL (Probabilistic Robotics table 8.3): short- and
 long-term averages w_fast, w_slow of the measurement likelihood p(z_t | z_{1:t-1}) ride in the
 carry, and when the short-term one falls below the long-term one a fraction
@@ -13,10 +18,10 @@ max(0, 1 - w_fast / w_slow) of the particles is replaced after resampling by fre
 uniform over free space (``"uniform"``, for a kidnapped robot) or around the current estimate
 (``"local"``, for a tracking filter that has slipped off a robot whose odometry slid).
 With ``evidence_scale`` = 1 the averages are the book's; a scan of many independent beams makes
-p(z_t | past) span orders of magnitude from one view to the next (e^100 over SIGVerseV2's run),
-so the arithmetic w_slow is set by the best view ever seen and w_fast falls below it on every
-ordinary one. Averaging p^(1/B), the per-beam geometric mean of a B-beam scan, keeps the ratio
-about how well the particles explain the beams rather than about how many beams hit something.
+p(z_t | past) span orders of magnitude from one view to the next, so the arithmetic w_slow is
+set by the best view ever seen and w_fast falls below it on every ordinary one. Averaging
+p^(1/B), the per-beam geometric mean of a B-beam scan, keeps the ratio about how well the
+particles explain the beams rather than about how many beams hit something.
 A fresh particle takes over the smoother history of the particle it replaces (it has none of
 its own), so smoothed estimates right after an injection lean on the replaced histories.
 
@@ -24,15 +29,12 @@ Given the map, the motion model is the map-consistent one of Probabilistic Robot
 p(x_t | u_t, x_{t-1}, m) ∝ p(x_t | u_t, x_{t-1}) p(x_t | m), with p(x_t | m) uniform over the
 free cells and exp(``MCLConfig.off_free_log_p``) ≈ 0 elsewhere: a robot never stands inside
 furniture or off the map. Without it a cloud that settled on a wrong mode walks through walls
-and off the map (the likelihood field scores an off-map pose no worse than a wrong on-map one),
-and its mean ends up metres outside the room. The predicted weights are normalized after the
-prior (the motion model's normalizer), so the evidence stays that of the measurements alone.
-A cloud that is off the free cells as a whole has no particle left that the map allows: its
-predicted belief has (numerically) no mass where a robot can be. With ``restart_lost`` the
-filter then knows it is lost and restarts from the prior p(x | m), uniform over the free
-cells (global localization again); without it the cloud keeps its relative weights and
-walks on through walls and off the map (a wrong mode's cloud does this whenever the
-odometry drives it into a wall).
+and off the map (the likelihood field scores an off-map pose no worse than a wrong on-map one).
+The predicted weights are normalized after the prior (the motion model's normalizer), so the
+evidence stays that of the measurements alone. A cloud that is off the free cells as a whole
+has no particle left that the map allows: with ``restart_lost`` the filter then knows it is
+lost and restarts from the prior p(x | m), uniform over the free cells (global localization
+again); without it the cloud keeps its relative weights and walks on through walls.
 
 A proposal hook (``propose``) adds particles from an outside source of evidence, e.g. the pose
 distribution of a heard place name (sensor-resetting / mixture MCL): at a step where it
@@ -48,30 +50,37 @@ contradict loses its weight within a step or two anyway.
 from __future__ import annotations
 
 from functools import partial
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
+from jax.tree_util import Partial
 
 from kernels.resampling import ess, resample_if_needed
 from spcoa_jax.localize import smoother
 from spcoa_jax.robot.motion import OdometryNoise, sample_motion, wrap_angle
 from spcoa_jax.robot.pose import weighted_pose_mean
-from spcoa_jax.robot.sensor import scan_log_likelihood
+from spcoa_jax.robot.sensor import SensorModel, scan_log_likelihood
 from spcoa_jax.robot.grid import OccupancyGrid, free_mask, sample_free_poses, world_to_cell
 
-ExtraLogLik = Callable[[Any, Any, jnp.ndarray], jnp.ndarray]
-"""``extra(params, data_t, x [M, 3]) -> [M]``: an extra log-likelihood term for step t.
 
-It must be a module-level function (it selects compiled code); ``params`` (e.g. Θ) and the
-per-step ``data_t`` are arrays, so new values reuse the compiled scan."""
+class LogLikelihoodHook(Protocol):
+    """``extra(data_t, x [M, 3]) -> [M]``: an extra log-likelihood term of step t, e.g.
+    ``Partial(concept_log_likelihood, speech_evidence(theta))``; ``data_t`` is slice t of the
+    per-step data passed beside it."""
 
-Proposal = Callable[[Any, Any, jax.Array, jnp.ndarray, jnp.ndarray], tuple]
-"""``propose(params, data_t, key, x [M, 3], log_w [M]) -> (fresh [M, 3], rate [])``: candidate
-poses for step t and the fraction of the particles to replace by them (0: none this step).
+    def __call__(self, data_t: Any, x: jnp.ndarray) -> jnp.ndarray: ...
 
-``x`` are the particles of step t after the motion update and ``log_w`` their weights before
-the step's measurements; like ``extra`` it must be a module-level function."""
+
+class ProposalHook(Protocol):
+    """``propose(data_t, key, x [M, 3], log_w [M]) -> (fresh [M, 3], rate [])``: candidate poses
+    for step t and the fraction of the particles to replace by them (0: none this step).
+
+    ``x`` are the particles of step t after the motion update and ``log_w`` their weights before
+    the step's measurements."""
+
+    def __call__(self, data_t: Any, key: jax.Array, x: jnp.ndarray,
+                 log_w: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]: ...
 
 
 class Particles(NamedTuple):
@@ -134,34 +143,31 @@ def particles_uniform(key, grid: OccupancyGrid, num_particles: int) -> Particles
     return Particles(x, jnp.full(num_particles, -jnp.log(num_particles), jnp.float32))
 
 
-def _no_extra(params, data_t, x):
-    del params, data_t
+def _no_extra(data_t, x):
+    del data_t
     return jnp.zeros(x.shape[0], jnp.float32)
 
 
-def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model, noise: OdometryNoise,
-        config: MCLConfig = MCLConfig(), extra: ExtraLogLik | None = None, extra_params=None,
-        extra_data=None, grid: OccupancyGrid | None = None, propose: Proposal | None = None,
-        propose_params=None, propose_data=None):
+def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model: SensorModel,
+        noise: OdometryNoise, config: MCLConfig = MCLConfig(), grid: OccupancyGrid | None = None,
+        extra: LogLikelihoodHook | None = None, extra_data=None,
+        propose: ProposalHook | None = None, propose_data=None):
     """Run MCL over a stream.
 
     Args:
       key: PRNG key.
       particles: initial particle set.
       u: [T, 3] odometry increments; z: [T, B] range scans.
-      sensor_model: any PyTree with ``log_likelihood(z_t [B], x [M, 3]) -> [M]``
-        (``LikelihoodField`` or ``BeamModel``).
+      sensor_model: the composed sensor model (a ``SensorModel`` PyTree, e.g. a Problem's).
       noise: odometry noise α1..α4.
       config: resampler, ESS threshold, smoothing lag (static).
-      extra: optional ``extra(params, data_t, x) -> [M]`` log-likelihood added at every step,
-        with ``extra_params`` any PyTree and ``extra_data`` a PyTree whose leaves have leading
-        axis T (``data_t`` is its slice t).
       grid: the map: poses off its free cells get p(x | m) = exp(``config.off_free_log_p``)
         at every step; needed with ``config.inject == "uniform"`` (fresh poses are drawn on it).
-      propose: optional ``propose(params, data_t, key, x, log_w) -> (fresh, rate)`` run at
-        every step, with ``propose_params`` and ``propose_data`` (leading axis T) as for
-        ``extra``; its draws use a key of their own, so the motion and resampling draws before
-        its first rate > 0 are those of the filter without it (common random numbers).
+      extra: optional log-likelihood hook (a ``jax.tree_util.Partial``) added at every step,
+        with ``extra_data`` a PyTree whose leaves have leading axis T (``data_t`` is its slice t).
+      propose: optional proposal hook (a ``Partial``) run at every step, with ``propose_data``
+        as for ``extra``; its draws use a key of their own, so the motion and resampling draws
+        before its first rate > 0 are those of the filter without it (common random numbers).
     Returns:
       (final Particles, MCLTrace).
     """
@@ -172,9 +178,9 @@ def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model,
                          f"got {config.off_free_log_p}")
     if config.inject == "uniform" and grid is None:
         raise ValueError('MCLConfig(inject="uniform") needs the grid to draw free poses on')
-    return _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, grid,
-                propose_params, propose_data, config, _no_extra if extra is None else extra,
-                propose)
+    return _mcl(key, particles, u, z, sensor_model, noise, grid,
+                Partial(_no_extra) if extra is None else extra, extra_data, propose,
+                propose_data, config)
 
 
 INJECTIONS = ("none", "uniform", "local")
@@ -212,9 +218,9 @@ def map_log_prior(free: jnp.ndarray, grid: OccupancyGrid, x: jnp.ndarray,
     return jnp.where(on_free, 0.0, jnp.float32(off_free_log_p))
 
 
-@partial(jax.jit, static_argnums=(11, 12, 13))
-def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, grid,
-         propose_params, propose_data, config, extra, propose):
+@partial(jax.jit, static_argnums=(11,))
+def _mcl(key, particles, u, z, sensor_model, noise, grid, extra, extra_data, propose,
+         propose_data, config):
     steps, num = u.shape[0], particles.x.shape[0]
     smoothing = config.lag > 0
     injecting = config.inject != "none"
@@ -234,7 +240,7 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, gr
         if proposing:
             # folded, not split off the step key: the draws without a proposal stay as they were
             k_prop, k_take = jax.random.split(jax.random.fold_in(key_t, 1))
-            proposed, prop_rate = propose(propose_params, pdata_t, k_prop, x, log_w)
+            proposed, prop_rate = propose(pdata_t, k_prop, x, log_w)
             take = jax.random.uniform(k_take, (num,)) < prop_rate
             x = jnp.where(take[:, None], proposed, x)
             log_w = jnp.where(take, -jnp.log(jnp.float32(num)), log_w)  # the average weight
@@ -253,7 +259,7 @@ def _mcl(key, particles, u, z, sensor_model, noise, extra_params, extra_data, gr
                     lost, lambda: (sample_free_poses(k_lost, grid, num),
                                    jnp.full((num,), -jnp.log(jnp.float32(num)))),
                     lambda: (x, log_w))
-        log_w = log_w + scan_log_likelihood(sensor_model, z_t, x, log_w) + extra(extra_params, data_t, x)
+        log_w = log_w + scan_log_likelihood(sensor_model, z_t, x, log_w) + extra(data_t, x)
         log_evidence = jax.scipy.special.logsumexp(log_w)
         finite = jnp.isfinite(log_evidence)
         # A step where every particle is impossible keeps the old weights instead of NaN.

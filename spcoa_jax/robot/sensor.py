@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -43,6 +43,26 @@ def beam_directions(sensor: RangeSensor, x: jnp.ndarray):
     # cos(θ+a), sin(θ+a) by the angle-sum identities: two products per beam, no trig per beam.
     direction = jnp.stack([c * ca - s * sa, s * ca + c * sa], -1)
     return start, direction
+
+
+class SensorModel(Protocol):
+    """The sensor model p(z_t | x_t) MCL weights particles with: a PyTree (its tables are traced
+    by a jitted filter, so a new map or new parameters reuse the compiled scan), composed once,
+    e.g. ``Tempered(BeamSkip(LikelihoodField(...)))``."""
+
+    def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] for one scan ``z [B]`` and particles ``x [M, 3]``."""
+        ...
+
+
+class BeliefSensorModel(SensorModel, Protocol):
+    """A sensor model that decides per scan, under the predicted belief, which beams the map
+    explains (:class:`DistanceFilter`); MCL calls it through :func:`scan_log_likelihood`."""
+
+    def belief_log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray,
+                              log_w: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] of particles ``x [M, 3]`` with normalized log-weights ``log_w``."""
+        ...
 
 
 # ----------------------------------------------------------------------------------------------
@@ -143,7 +163,7 @@ class Tempered(NamedTuple):
     fewer independent beams than B, and scoring them as independent makes the weights
     overconfident; weight 1/k counts the scan as B/k beams."""
 
-    model: Any
+    model: SensorModel
     weight: jnp.ndarray
 
     def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
@@ -155,11 +175,11 @@ class Tempered(NamedTuple):
         return self.weight * scan_log_likelihood(self.model, z, x, log_w)
 
 
-def scan_log_likelihood(model, z: jnp.ndarray, x: jnp.ndarray, log_w: jnp.ndarray) -> jnp.ndarray:
+def scan_log_likelihood(model: SensorModel, z: jnp.ndarray, x: jnp.ndarray,
+                        log_w: jnp.ndarray) -> jnp.ndarray:
     """log p(z_t | x_t) [M] as MCL weights particles ``x [M, 3]`` whose predicted normalized
-    log-weights are ``log_w [M]``: a model that decides per scan which beams the map explains
-    under the current belief (:class:`DistanceFilter`) has a ``belief_log_likelihood``; every
-    other model ignores the weights."""
+    log-weights are ``log_w [M]``: a :class:`BeliefSensorModel` decides under them which beams
+    count; every other model ignores the weights."""
     if hasattr(model, "belief_log_likelihood"):
         return model.belief_log_likelihood(z, x, log_w)
     return model.log_likelihood(z, x)

@@ -4,12 +4,12 @@ One file per utterance: ``src dst isym osym [weight]`` arc lines and ``state [we
 lines; labels are symbol names (or ids) of a table ``isyms.txt`` (``<eps> 0``, ``<phi> 1``, …).
 A label is one syllable or several (a recognizer with a word dictionary); ``<s>``, ``<sp>``,
 ``</s>``, ``<eps>`` carry none. Julius weights are log-likelihoods (``weights="loglik"``);
-ordinary FSTs hold costs, -log p (``weights="cost"``).
+ordinary FSTs hold costs, -log p (``weights="cost"``). The binary format is read by
+:mod:`~spcoa_jax.speech.openfst_binary`, a folder of lattices by
+:mod:`~spcoa_jax.speech.lattice_folder`.
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
@@ -20,7 +20,13 @@ from spcoa_jax.speech.textio import read_lines, write_text_atomic
 
 SYMBOLS_FILE = "isyms.txt"
 _SILENT = {*MARKERS, "<eps>", "<phi>"}
-_SIGN = {"loglik": 1.0, "cost": -1.0}
+SIGN = {"loglik": 1.0, "cost": -1.0}
+"""Score = sign * weight: Julius's weights are log-likelihoods, an ordinary FST's costs."""
+
+
+def label_syllables(name: str, path=None, line: int | None = None) -> tuple[int, ...]:
+    """The syllables a symbol stands for: none for ``<eps>``, ``<phi>`` and the markers."""
+    return () if name in _SILENT else tuple(kana_to_syllables(name, path=path, line=line))
 
 
 def read_symbols(path, encoding: str | None = None) -> dict[str, tuple[int, ...]]:
@@ -32,15 +38,13 @@ def read_symbols(path, encoding: str | None = None) -> dict[str, tuple[int, ...]
             continue
         if len(parts) != 2 or not parts[1].isdigit():
             raise SpcoaError(f"expected 'symbol id', got {raw!r}", path=path, line=n)
-        name = parts[0]
-        syl = () if name in _SILENT else tuple(kana_to_syllables(name, path=path, line=n))
-        table[name] = table[parts[1]] = syl
+        table[parts[0]] = table[parts[1]] = label_syllables(parts[0], path, n)
     return table
 
 
 def _label(token, symbols, path, line):
     if symbols is None:
-        return () if token in _SILENT else tuple(kana_to_syllables(token, path=path, line=line))
+        return label_syllables(token, path, line)
     if token not in symbols:
         raise SpcoaError(f"symbol {token!r} is not in the symbol table", path=path, line=line)
     return symbols[token]
@@ -59,7 +63,7 @@ def _weight(token, sign, path, line):
 def read_openfst(path, symbols: dict | None = None, *, encoding: str | None = None,
                  weights: str = "loglik", allow_empty: bool = False) -> Lattice:
     """One OpenFST text lattice. ``symbols`` from ``read_symbols`` (None: labels are kana)."""
-    sign = _SIGN[weights]
+    sign = SIGN[weights]
     arcs, finals = [], {}
     start = None
     for n, raw in enumerate(read_lines(path, encoding), 1):
@@ -100,7 +104,7 @@ def _check_states(arcs, finals, path):
 
 def write_openfst(path, lattice: Lattice, *, weights: str = "loglik", encoding: str = "utf-8") -> None:
     """Write a lattice as OpenFST text with kana labels (input and output label alike)."""
-    sign = _SIGN[weights]
+    sign = SIGN[weights]
     lines = [f"{s} {d} {KANA[l]} {KANA[l]} {sign * w:.6g}"
              for s, d, l, w in zip(lattice.src, lattice.dst, lattice.label, lattice.score)]
     lines += [f"{n} {sign * w:.6g}" for n, w in enumerate(lattice.final) if np.isfinite(w)]
@@ -111,18 +115,4 @@ def write_symbols(path, encoding: str = "utf-8") -> None:
     """The symbol table of the syllable inventory, ``<eps> 0`` and ``<phi> 1`` first."""
     names = ["<eps>", "<phi>", *MARKERS, *KANA]
     write_text_atomic(path, "".join(f"{s} {k}\n" for k, s in enumerate(names)), encoding)
-
-
-def read_lattice_dir(folder, *, encoding: str | None = None, weights: str = "loglik") -> list[Lattice]:
-    """Every utterance of a folder (``000.txt``, ``001.txt``, …, ``isyms.txt``), in name order.
-
-    An utterance with no syllable is kept as an empty lattice, so a corpus survives it.
-    """
-    folder = Path(folder)
-    sym_path = folder / SYMBOLS_FILE
-    symbols = read_symbols(sym_path, encoding) if sym_path.exists() else None
-    files = sorted(p for p in folder.glob("*.txt") if p.name != SYMBOLS_FILE)
-    if not files:
-        raise SpcoaError("no lattice files (*.txt) in the folder", path=folder)
-    return [read_openfst(p, symbols, encoding=encoding, weights=weights, allow_empty=True) for p in files]
 

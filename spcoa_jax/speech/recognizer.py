@@ -41,9 +41,9 @@ class Channel(NamedTuple):
 def channel(noise: float = 1.0) -> Channel:
     """The calibrated default, with every error rate scaled by ``noise`` (1 = Julius-like).
 
-    At ``noise=1`` the lattice's best path has 16.9 % syllable error on ``albertB_gold.txt``
-    (mean of 10 keys, std 1.4) against 15.7 % for the real path through Julius's lattices, with
-    Julius's mix of substitutions and deletions (51 : 44); the 1-best has 20.6 %.
+    At ``noise=1`` the lattice's best path errs on about as many syllables of
+    ``albertB_gold.txt`` as the real path through Julius's lattices, with Julius's mix of
+    substitutions and deletions; the 1-best errs more (history: docs/log.md).
     """
     p = lambda x: float(np.clip(x * noise, 0.0, 0.95))
     return Channel(p_del=p(0.07), p_ins=p(0.0), p_miss=p(0.105), p_alt=p(0.6), p_skip=p(0.15),

@@ -30,12 +30,14 @@ import numpy as np
 from scipy.linalg.lapack import dtrtrs
 
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.host_rng import host_rng
 from spcoa_jax.speech.lattice import Lattice, best_path, chain
 from spcoa_jax.speech.npylm import EOS_BASE, PAD_CELL, WordModel, spelling_pairs
 from spcoa_jax.speech.syllables import S, syllables_to_romaji
 from spcoa_jax.speech.type_moves import TypeMoves
 
 METHODS = ("lattice", "nbest1", "bos")
+"""Word segmentation methods: latticelm, 1-best NPYLM, bag of syllables."""
 _NATS_PER_SYLLABLE = 3.0  # potential that keeps the forward sums near 1 (any value is exact)
 
 
@@ -307,10 +309,6 @@ def _pick(rng, weights) -> int:
     return min(int(np.searchsorted(cum, rng.random() * cum[-1], side="right")), cum.size - 1)
 
 
-def _rng(key) -> np.random.Generator:
-    return np.random.default_rng(np.asarray(jax.random.bits(key, (4,), jnp.uint32)))
-
-
 def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float = 1.0,
           max_word: int = 8, beam: float = 6.0, anneal: int | None = None, beta0: float = 0.3,
           resample: bool = True, decode: bool = True, type_moves: int = 0, type_every: int = 1):
@@ -321,7 +319,7 @@ def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float
     ``type_moves``: split/merge proposals of whole word types (``type_moves.TypeMoves``) after
     every ``type_every``-th sweep (0: none).
     """
-    rng = _rng(key)
+    rng = host_rng(jax.random.bits(key, (4,), jnp.uint32))  # 128 bits of the key
     cands, types = candidates(lattices, max_word, beam)
     model = WordModel(types)
     moves = TypeMoves(cands, types, max_word) if type_moves else None
@@ -377,10 +375,10 @@ def segment(key, lattices_or_strings, method: str = "lattice", iterations: int =
             words = gibbs(key, [chain(s) for s in one_best], iterations, **options)
         else:
             words = [tuple((s,) for s in x) for x in one_best]
-    return bag_of_words(words)
+    return segmentation_of(words)
 
 
-def bag_of_words(words) -> Segmentation:
+def segmentation_of(words) -> Segmentation:
     """Words per utterance -> ``Segmentation`` (vocabulary in order of first use)."""
     index: dict[tuple[int, ...], int] = {}
     for ws in words:

@@ -19,11 +19,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.host_rng import host_rng
 from spcoa_jax.robot.grid import OccupancyGrid, distance_field, free_mask, make_grid
 
 KANA = {
@@ -97,7 +96,7 @@ class World(NamedTuple):
         with two names hears each of them about equally often), shuffled, and each gets a
         position drawn from N(place, radius^2) among the cells the robot can reach.
         """
-        return _route(_rng(key), self, self.n_teachings if n_teachings is None else n_teachings)
+        return _route(host_rng(key), self, self.n_teachings if n_teachings is None else n_teachings)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -122,16 +121,6 @@ class _Layout(NamedTuple):
     clearance: float
     start: tuple[float, float, float]
     n_teachings: int
-
-
-def _rng(key_or_seed) -> np.random.Generator:
-    """A numpy generator from an int seed or a JAX key (typed or raw)."""
-    if isinstance(key_or_seed, (int, np.integer)):
-        return np.random.default_rng(int(key_or_seed))
-    key = jnp.asarray(key_or_seed) if not isinstance(key_or_seed, jax.Array) else key_or_seed
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        key = jax.random.key_data(key)
-    return np.random.default_rng(np.asarray(key, np.uint32).ravel().tolist())
 
 
 def _fill(occ, layout, rect, value):
@@ -241,7 +230,7 @@ def room(key_or_seed=0) -> World:
     kitchen both ``kiqchiN`` and ``daidokoro``. Places follow SIGVerseV2's teaching positions
     (its x, y in cm shifted by (250, 500) cm); N = 90 teachings.
     """
-    return _build(_ROOM, _rng(key_or_seed))
+    return _build(_ROOM, host_rng(key_or_seed))
 
 
 def floor(key_or_seed=0) -> World:
@@ -250,7 +239,7 @@ def floor(key_or_seed=0) -> World:
     19 places, 16 names: ``gomibako`` at three places, ``toire``, ``kaidaNmae`` and
     ``puriNtaa`` at two each; the office and the lobby have two names each. N = 100 teachings.
     """
-    return _build(_FLOOR, _rng(key_or_seed))
+    return _build(_FLOOR, host_rng(key_or_seed))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -422,7 +411,7 @@ def trajectory(key, world: World, route: Route, speed: float = 0.5, dt: float = 
     Returns ``(x_true [T, 3] float32, teach_steps [N] int32, teach_place [N], teach_name [N])``;
     ``x_true[0]`` is the start pose and ``teach_steps`` index ``x_true``.
     """
-    rng = _rng(key)
+    rng = host_rng(key)
     step, turn = speed * dt, turn_rate * dt
     wp = np.asarray(route.waypoints, np.float64)
     teach_at = {int(w): k for k, w in enumerate(route.teach_waypoint)}
@@ -464,7 +453,7 @@ def teaching_sentences(key, names_kana) -> list[str]:
     Each distinct name cycles through shuffled copies of the 10 phrases, so a name taught ten
     times hears every phrase once, as in SIGVerseV2.
     """
-    rng = _rng(key)
+    rng = host_rng(key)
     names_kana = list(names_kana)
     out = [""] * len(names_kana)
     for name in dict.fromkeys(names_kana):

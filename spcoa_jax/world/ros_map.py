@@ -12,7 +12,8 @@ Pixel semantics follow map_server's image loader: with ``negate`` the pixel valu
 
 ``max`` is the PGM's maxval (255 for 8-bit maps, as map_server assumes). The image's top row is
 the highest y, so it is flipped into the grid's row-0-lowest convention; ``origin`` is the pose
-of the lower-left pixel.
+of the lower-left pixel. An ``image`` path that does not exist (an absolute path on the machine
+that made the map) is looked up by its file name beside the YAML, and the map says so in a note.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import os
 import re
 import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -169,10 +171,22 @@ def read_pgm(path: str | os.PathLike) -> tuple[np.ndarray, int]:
     return pixels.astype(np.int32), maxval
 
 
+class RosMap(NamedTuple):
+    """A map_server map as read: the grid, the image file read, and a note when that file is
+    not the one the YAML names."""
+
+    grid: OccupancyGrid
+    image: Path
+    note: str | None
+
+
 def read_ros_map(yaml_path: str | os.PathLike) -> OccupancyGrid:
     """Load a ROS map_server map (YAML + PGM) as an ``OccupancyGrid`` (row 0 = lowest y)."""
-    yaml_path = Path(yaml_path)
-    entries = parse_map_yaml(yaml_path)
+    return load_ros_map(yaml_path).grid
+
+
+def _image_path(yaml_path: Path, entries) -> tuple[Path, str | None]:
+    """The PGM the YAML names, or the file of that name beside the YAML (with a note)."""
     if "image" not in entries:
         raise SpcoaError("missing required key (expected the image file name)", path=yaml_path,
                          key="image")
@@ -181,9 +195,23 @@ def read_ros_map(yaml_path: str | os.PathLike) -> OccupancyGrid:
         raise SpcoaError(f"expected an image file name, got {image!r}", path=yaml_path,
                          line=image_line, key="image")
     image_path = yaml_path.parent / image
-    if not image_path.is_file():
-        raise SpcoaError(f"image file not found: {image_path}", path=yaml_path, line=image_line,
-                         key="image")
+    if image_path.is_file():
+        return image_path, None
+    beside = yaml_path.parent / image.replace("\\", "/").rsplit("/", 1)[-1]
+    if beside.is_file():
+        return beside, (f"{yaml_path}: image '{image}' does not exist; read {beside.name} "
+                        f"beside the YAML")
+    also = "" if beside == image_path else f" (nor {beside.name} beside the YAML)"
+    raise SpcoaError(f"image file not found: {image_path}{also}", path=yaml_path,
+                     line=image_line, key="image")
+
+
+def load_ros_map(yaml_path: str | os.PathLike) -> RosMap:
+    """Load a ROS map_server map (YAML + PGM): the grid (row 0 = lowest y), the image read and
+    a note if it was found beside the YAML instead of where the YAML says."""
+    yaml_path = Path(yaml_path)
+    entries = parse_map_yaml(yaml_path)
+    image_path, note = _image_path(yaml_path, entries)
     resolution = _number(entries, "resolution", yaml_path, lo=1e-9,
                          what="a positive resolution in metres per cell")
     if "origin" not in entries:
@@ -228,7 +256,8 @@ def read_ros_map(yaml_path: str | os.PathLike) -> OccupancyGrid:
             unknown = np.zeros(v.shape, bool)
             middle = np.trunc(1 + 98 * (p - free) / (occupied - free)) / 100.0
         occupancy = np.where(is_occ, 1.0, np.where(is_free, 0.0, middle))
-    return make_grid(occupancy.astype(np.float32), resolution, origin, unknown)
+    return RosMap(make_grid(occupancy.astype(np.float32), resolution, origin, unknown), image_path,
+                  note)
 
 
 def _format(x: float) -> str:

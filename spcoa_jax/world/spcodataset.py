@@ -1,91 +1,10 @@
-"""SpCoDataset loader: teaching data, map and robot stream of one dataset folder, in metres.
+"""SpCoDataset loader: the teaching data of a dataset folder in any of its layouts (SIGVerseV2,
+CC4F_turtlebot2, albertB), with SIGVerse's map and robot stream, or of files named one by one.
 
-What the files of SIGVerseV2 (the paper's Experiment I) hold, worked out from the data:
-
-Map ``map/MAP_bm.csv`` (``MAP_re.csv`` is an identical copy). Header ``width_y, height_x, cell``
-in cm (1500, 1000, 4), then 250 rows x 375 cells, each line ending with a comma. A file row is
-a world x (row r covers x = -500 cm + 4r ..), a file column a world y (y = -750 cm + 4c ..): the
-world origin is the centre of the map. 0 is free, 1 occupied, 0.5 unknown: with this placement
-6,660 of the 6,712 stream positions fall on free cells, 38 on occupied ones (each of the seven
-other axis-aligned placements puts 100-260 on occupied cells). The grid returned is the
-transpose (row = y, lowest first), 0.04 m cells, origin (-5, -7.5, 0).
-
-Teaching data. ``Data_words_jp.csv``, ``Correct_categorize_Ct.csv`` and
-``Correct_place_names_list_jp.csv`` are grouped by place: 9 blocks of 10 sentences, one names
-line per block (geNkaN, teeburunoatari x 2, hoNdana, sofaamae, "kiqchiN,daidokoro",
-"daidokoro,kiqchiN", gomibako, terebimae); labels 0..6 (the two tables share label 1, kitchen
-and daidokoro label 4). ``Data_position_X_To.csv``, ``Correct_position_X_true.csv`` and
-``test000_HTW.csv`` are in teaching order; the HTW codes abbreviate the place names (ge geNkaN,
-tew/teb the two tables, hd hoNdana, sf sofaamae, kt kiqchiN, dd daidokoro, go gomibako,
-tv terebimae; each occurs 10 times), which fixes the block of each code, ``SIGVERSE_V2_BLOCKS``.
-The k-th teaching at a code gets the k-th sentence of its block. Which table is tew and which
-teb is not recoverable (same name, label and sentences), and neither is kt vs dd beyond the
-names. An HTW step s is stream row s - 1: ``X_To`` equals ``xst`` at row s - 1 exactly.
-
-Stream ``stream_data/test000_{ut,xt,xst,zt}.csv``, 6,712 rows (cm):
-
-* ``ut`` = (rotate, translate) in {-1, 0, 1}: +1 rotates counter-clockwise, -1 clockwise,
-  measured 4.8-4.9 deg per rotating step (best single rate 4.95 deg); translate +1/-1 drives
-  5.00 cm forward/backward (median 5.00, 5-95 % 4.84-5.15). Rotation and translation in one
-  step rotate first. Rotation-only steps move 0.8 mm (median; 99 % under 6 mm).
-* ``xt`` and ``xst`` are the same run: they differ by 0.07 mm median, 7 mm at most (except
-  ``xst``'s last row, which is 0, 0) and the difference does not grow, so neither is the
-  odometry of the other. Both are *dead-reckoned odometry*, not the truth: against
-  ``Correct_position_X_true`` at the 90 teaching steps they are off by 2.6-70 cm (median 22 cm),
-  growing with time (correlation 0.68 with the step), and the scans fit the map better at the
-  X_true positions (mean inlier fraction 0.36 vs 0.23, see below). So in SIGVerseV2
-  ``X_To`` are odometry positions, and the truth exists only at teaching steps.
-* No heading is stored. It is the direction of motion on translating steps (backward steps
-  reversed) and is interpolated through the rotation-only steps; consecutive forward steps
-  differ by 1.2 deg (std).
-* ``zt``: 64 ranges in cm, integers 8-255, one trailing comma; 255 (32 % of readings) is no
-  return, so max range 2.55 m. Beam geometry from a numpy ray caster on the map: Euclidean
-  ranges, beam 0 on the left, about 50 deg field of view (+25 .. -25 deg), sensor at the robot's
-  centre. The fit is loose: with the heading free per scan the fraction of beams within 3 cm of
-  the cast range is 0.2-0.4 (fields of view 40-50 deg are equally good), because the positions
-  are odometry (errors up to 70 cm), the odometry heading is off by several degrees, and the
-  map lacks the furniture the sensor sees (table tops). The view from (0.15, 1.0) heading 0,
-  facing a wall, matches to a few cm and pins the geometry.
-
-The ``Stream`` built from this: ``u`` the odometry increments of the odometry poses, ``z`` in m,
-``x0`` the pose before ``u[0]`` and ``x_true`` the pseudo-truth of :func:`interpolate_truth`:
-over each gap between consecutive teachings the odometry's own path (poses and headings) turned
-and scaled about its start so that it ends on the next true position; before the first and
-after the last teaching the nearest gap's transform carries on (it fixes ``x0``, the start
-of tracking). It is exact in position at teaching steps, and its heading there is the
-odometry's turned by the gap's rotation.
-
-How far to trust it between teachings: the odometry's error is mostly a slowly drifting
-heading. Over each gap the true displacement is the odometry's turned counter-clockwise by
--3.6..4.9 deg (median 0.3) up to step 2,000 and by 3..12 deg (median 6.9) after step 4,500,
-consistently from gap to gap, while its length is right (length ratio 0.97-1.05, median
-1.000; every gap's odometry moves 0.61 m or more, so the turn is well defined). A turned path
-swings the correction back and forth between teachings (up to 55 cm within 110 steps,
-4,564 -> 4,675), which a correction interpolated linearly in time (this loader's earlier
-pseudo-truth) misses: turning instead moves the pseudo-truth by 3.0 cm on average, 21 cm at
-most, and the scans between teachings fit the map better at it (mean per-beam log-likelihood
-of the fitted field -0.583 -> -0.551, beam endpoints within the field's 7.6 cm "explained"
-distance 0.559 -> 0.572 of the returns; the odometry itself: -1.158, 0.322). What stays
-uncertain is the turn's course *within* a gap (taken constant). And the map lacks what the
-sensor sees at several teaching places: at the kitchen (kt/dd) the scans at the exact
-positions show a flat face 0.45 m in front of the mapped wall (the counter), at the tables a
-top over the mapped legs. A clean view pins the beam fan: the first scans face the wall at
-x = 2.5 m squarely, and r_b = D / cos(a_b) fits beams 9-58 to 0.26 cm rms (integer readings
-allow 0.29) with a 46.7 deg fan centred at -0.3 deg, Euclidean ranges (a pinhole fan, uniform
-in tan a, fits equally: 45.5 deg).
-
-Timing of the scans: the scan of row t + 1 fits the pose after control t better than the scan
-of row t does (explained fraction 0.598 vs 0.574 over all steps, 0.577 vs 0.494 on
-rotation-only steps, where a step turns the fan by 5 deg), so a scan may be taken before its
-row's control is carried out. The stream keeps the rows paired as the files give them: MCL on
-SIGVerseV2 with the scans moved one row earlier tracked no better (teaching-step error 0.459 vs
-0.435 m, 2 seeds, with the sensor and motion calibration of that time).
-
-Other layouts the loader accepts (detected by the files present and their column counts):
-positions as ``x, y`` / ``step, x, y`` in cm or ``x, y, sin, cos`` / ``step, x, y, sin, cos`` in
-metres; a ROS map (``map/*.yaml`` + PGM) instead of ``MAP_bm.csv``; UTF-8 or Shift-JIS (cp932)
-text; no ``test000_HTW.csv`` (the files are then taken to be in the same order), no X_true, no
-stream.
+Everything comes back in metres. A layout's unit is fixed (SIGVerse's files are in cm, the
+others in m) and can be overridden, and positions whose extent no building has are refused
+rather than read in the wrong unit. The layouts, their units and what SIGVerseV2's files hold
+are described in docs/datasets.md.
 """
 
 from __future__ import annotations
@@ -94,412 +13,400 @@ import os
 from pathlib import Path
 from typing import NamedTuple
 
-import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.robot.motion import odometry_increments
-from spcoa_jax.robot.sensor import RangeSensor, make_sensor
-from spcoa_jax.robot.grid import OccupancyGrid, make_grid
+from spcoa_jax.robot.grid import OccupancyGrid
+from spcoa_jax.robot.sensor import RangeSensor
+from spcoa_jax.world import sigverse
+from spcoa_jax.world.ros_map import load_ros_map
 from spcoa_jax.world.stream import Stream
+from spcoa_jax.world.tables import numbered_lines, read_table, read_values
 
-CM = 0.01
-"""Metres per centimetre (SIGVerse files are in cm)."""
-STEP_TRANS = 0.05
-"""Translation of one ``ut`` translate unit (m), measured."""
-STEP_ROT = np.deg2rad(4.95)
-"""Rotation of one ``ut`` rotate unit (rad), measured."""
-MIN_TRANS = 0.02
-"""Displacements below this (m) are rotation-only: in-place jitter is under 6 mm, steps 32 mm+."""
-SIGVERSE_V2_BLOCKS = {"ge": 0, "tew": 1, "teb": 2, "hd": 3, "sf": 4, "kt": 5, "dd": 6, "go": 7,
-                      "tv": 8}
-"""HTW place code -> block of the grouped sentence / label / names files (SIGVerseV2)."""
-
-POSITIONS = "Data_position_X_To.csv"
+POSITIONS = ("Data_position_X_To.csv", "Data_position_Xt.csv")
+"""Teaching positions, the first of these present."""
 POSITIONS_TRUE = "Correct_position_X_true.csv"
-SENTENCES = "Data_words_jp.csv"
+SENTENCES = ("Data_words_jp.csv", "Data_words_morphological_segment_jp.csv",
+             "Data_words_phrase_segment_jp.csv")
+"""Transcripts, the first of these present (word-segmented before phrase-segmented)."""
 LABELS = "Correct_categorize_Ct.csv"
+PLACES = "Correct_categorize_it.csv"
 NAMES = "Correct_place_names_list_jp.csv"
 CODES = "test000_HTW.csv"
-CSV_MAP = Path("map") / "MAP_bm.csv"
+UNITS = {"m": 1.0, "cm": sigverse.CM}
+"""Metres per unit of a positions file."""
+PLAUSIBLE_EXTENT = (0.5, 2000.0)
+"""The longer side (m) of the box around a robot's teaching positions lies between these."""
 
 
 class SpCoData(NamedTuple):
-    """One SpCoDataset folder, aligned in teaching-time order (N teachings, T stream steps).
+    """One dataset, aligned in teaching-time order (N teachings, T stream steps).
 
     x: float32 [N, 2], teaching positions x_{T_o} (m) as the dataset gives them.
     x_true: float32 [N, 2] or None, true positions at the teachings (m).
     teach_steps: int32 [N] or None, the stream row t of each teaching (x_{T_o} ~ stream at t).
     sentences: N strings, hiragana words separated by spaces (the utterances behind O_t).
-    labels: int32 [N], ground-truth concept index C_t of each teaching.
-    place_names: per label, the romaji names taught for it (alternatives in file order).
+    labels: int32 [N] or None, ground-truth concept index C_t of each teaching (gaps allowed).
+    place_names: per label, the romaji names taught for it (alternatives in file order); ()
+      for a label no teaching has, and no labels at all without a names file.
     place_codes: N strings or None, the HTW place code of each teaching.
-    grid: the occupancy map.
+    grid: the occupancy map, or None when the folder has none.
     stream: the robot run (u, z, x_true, x0) or None.
     odom: float32 [T, 3] or None, odometry poses (x, y, yaw) after each control (m, rad).
     controls: int8 [T, 2] or None, the raw discrete controls (rotate, translate).
     sensor: the range sensor of the stream, or None.
+    places: int32 [N] or None, the ground-truth teaching place i_t (from the place-index file,
+      the HTW codes, or the equal blocks the names file is given by).
+    alternatives: per teaching, its transcriptions; the first is ``sentences[t]``.
+    units: the unit the positions files were read in, "m" or "cm".
+    extent: (width, height) in metres of the box around the teaching positions.
+    notes: what the loader had to work around (e.g. a map image found beside its YAML).
     """
 
     x: np.ndarray
     x_true: np.ndarray | None
     teach_steps: np.ndarray | None
     sentences: tuple[str, ...]
-    labels: np.ndarray
+    labels: np.ndarray | None
     place_names: tuple[tuple[str, ...], ...]
     place_codes: tuple[str, ...] | None
-    grid: OccupancyGrid
+    grid: OccupancyGrid | None
     stream: Stream | None
     odom: np.ndarray | None
     controls: np.ndarray | None
     sensor: RangeSensor | None
+    places: np.ndarray | None
+    alternatives: tuple[tuple[str, ...], ...]
+    units: str
+    extent: tuple[float, float]
+    notes: tuple[str, ...]
 
 
-def sigverse_sensor(beams: int = 64) -> RangeSensor:
-    """The estimated SIGVerse range sensor: beams left to right over 50 deg, no return at 2.55 m."""
-    return make_sensor(beams, fov=np.deg2rad(50.0), max_range=2.55)._replace(
-        angles=jnp.linspace(np.deg2rad(25.0), np.deg2rad(-25.0), beams, dtype=jnp.float32))
+class Positions(NamedTuple):
+    """A positions file as written: x, y in the file's unit and the step column if any."""
+
+    xy: np.ndarray             # float64 [N, 2]
+    steps: np.ndarray | None   # int64 [N], 1-based stream steps
+    heading: bool              # the file also has sin, cos of the heading
 
 
-def read_text(path: Path, encoding: str | None = None) -> str:
-    """A text file's contents: ``encoding`` if given, else UTF-8, else Shift-JIS (cp932)."""
-    if not path.is_file():
-        raise SpcoaError("required file is missing", path=path)
-    data = path.read_bytes()
-    for enc in ([encoding] if encoding else ["utf-8-sig", "cp932"]):
-        try:
-            return data.decode(enc)
-        except UnicodeDecodeError as err:
-            failure = err
-        except LookupError:
-            raise SpcoaError(f"unknown text encoding {encoding!r}", path=path) from None
-    raise SpcoaError(f"not decodable as {encoding or 'UTF-8 or Shift-JIS (cp932)'}: {failure}",
-                     path=path)
-
-
-def _lines(path: Path, encoding: str | None) -> list[tuple[int, str]]:
-    """Non-blank lines with their 1-based numbers."""
-    return [(i, s.strip()) for i, s in enumerate(read_text(path, encoding).splitlines(), 1)
-            if s.strip()]
-
-
-def read_table(path: Path, encoding: str | None = None) -> np.ndarray:
-    """A rectangular CSV table of finite numbers as float64 [rows, cols] (trailing commas ok)."""
-    return _table(_lines(path, encoding), path)
-
-
-def _table(lines: list[tuple[int, str]], path: Path) -> np.ndarray:
-    if not lines:
-        raise SpcoaError("expected at least one row of numbers, the file is empty", path=path)
-    try:
-        table = np.loadtxt([s.rstrip(",") for _, s in lines], delimiter=",", ndmin=2)
-        if np.isfinite(table).all():
-            return table
-    except ValueError:
-        pass
-    return _diagnose(lines, path)
-
-
-def _diagnose(lines: list[tuple[int, str]], path: Path) -> np.ndarray:
-    """Row-by-row parse that names the first bad line (the slow path behind ``_table``)."""
-    rows, width = [], None
-    for number, line in lines:
-        cells = line.rstrip(",").split(",")
-        try:
-            row = np.array(cells, dtype=np.float64)
-        except ValueError:
-            bad = next(c for c in cells if not _is_number(c))
-            raise SpcoaError(f"expected a number, got {bad.strip()!r}", path=path,
-                             line=number) from None
-        if not np.isfinite(row).all():
-            raise SpcoaError("expected finite numbers, got NaN or inf", path=path, line=number)
-        if width is None:
-            width = len(cells)
-        elif len(cells) != width:
-            raise SpcoaError(f"expected {width} columns like the first row, got {len(cells)}",
-                             path=path, line=number)
-        rows.append(row)
-    return np.stack(rows)
-
-
-def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
-
-
-def read_positions(path: Path, encoding: str | None = None) -> tuple[np.ndarray, np.ndarray | None]:
-    """Positions [N, 2] in metres and the step column (int [N]) if the layout has one.
-
-    Layouts by column count: 2 ``x, y`` (cm), 3 ``step, x, y`` (cm), 4 ``x, y, sin, cos`` (m),
-    5 ``step, x, y, sin, cos`` (m).
-    """
-    table = read_table(path, encoding=encoding)
+def read_positions(path: Path, encoding: str | None = None) -> Positions:
+    """``x, y`` | ``step, x, y`` | ``x, y, sin, cos`` | ``step, x, y, sin, cos``, separated by
+    commas or spaces, after an optional heading line."""
+    table = read_table(path, encoding, heading=True)
     cols = table.shape[1]
     if cols not in (2, 3, 4, 5):
-        raise SpcoaError(f"expected 2-5 columns (x,y | step,x,y in cm; x,y,sin,cos | "
-                         f"step,x,y,sin,cos in m), got {cols}", path=path, line=1)
+        raise SpcoaError(f"expected 2-5 columns (x,y | step,x,y | x,y,sin,cos | "
+                         f"step,x,y,sin,cos), got {cols}", path=path, line=1)
     has_step = cols in (3, 5)
-    xy = table[:, 1:3] if has_step else table[:, 0:2]
-    xy = xy * (CM if cols in (2, 3) else 1.0)
     steps = None
     if has_step:
         if (table[:, 0] != np.round(table[:, 0])).any() or (table[:, 0] < 1).any():
             raise SpcoaError("expected whole step numbers >= 1 in column 1", path=path)
         steps = table[:, 0].astype(np.int64)
-    return xy.astype(np.float32), steps
+    return Positions(table[:, 1:3] if has_step else table[:, 0:2], steps, cols in (4, 5))
 
 
-def read_csv_map(path: Path, encoding: str | None = None) -> OccupancyGrid:
-    """A SIGVerse CSV map (header ``width_y, height_x, cell`` in cm) as an ``OccupancyGrid``."""
-    lines = _lines(path, encoding)
-    number, first = lines[0] if lines else (1, "")
-    try:
-        header = np.array(first.rstrip(",").split(","), dtype=np.float64)
-    except ValueError:
-        header = np.array([])
-    if header.shape != (3,) or not (header > 0).all():
-        raise SpcoaError(f"expected a header 'width_cm,height_cm,cell_cm', got {first!r}",
-                         path=path, line=number)
-    cells = _table(lines[1:], path)
-    width, height, cell = header
-    if cells.shape != (round(height / cell), round(width / cell)):
-        raise SpcoaError(f"expected {round(height / cell)} rows of {round(width / cell)} cells "
-                         f"after the header, got {cells.shape[0]} of {cells.shape[1]}", path=path)
-    if not np.isin(cells, (0.0, 0.5, 1.0)).all():
-        raise SpcoaError("expected cells 0 (free), 0.5 (unknown) or 1 (occupied)", path=path)
-    occupancy = cells.T  # file rows run along x, columns along y; the grid's rows along y
-    res = cell * CM
-    origin = (-height * CM / 2, -width * CM / 2, 0.0)
-    return make_grid(occupancy, res, origin, unknown=occupancy == 0.5)
+def check_units(units: str) -> str:
+    if units not in UNITS:
+        raise SpcoaError(f"expected units 'm' or 'cm', got {units!r}", key="units")
+    return units
 
 
-def read_map(folder: Path, encoding: str | None = None) -> OccupancyGrid:
-    """The folder's map: ``map/MAP_bm.csv``, else the one ROS ``map/*.yaml`` (or ``*.yaml``)."""
-    if (folder / CSV_MAP).is_file():
-        return read_csv_map(folder / CSV_MAP, encoding)
+def layout_units(folder: Path, positions: Positions) -> str:
+    """The unit of a folder's layout: cm for SIGVerse's (a CSV map or a stream beside
+    positions without a heading), m for every other (CC4F's x y sin cos, albertB's x y)."""
+    sigverse_files = ((folder / sigverse.CSV_MAP).is_file()
+                      or (folder / sigverse.STREAM_DIR).is_dir())
+    return "cm" if sigverse_files and not positions.heading else "m"
+
+
+def in_metres(positions: Positions, units: str, path: Path) -> tuple[np.ndarray, tuple]:
+    """The positions in metres, float32 [N, 2], and their extent; an implausible extent is an
+    error that suggests the other unit when that one would fit."""
+    x = (positions.xy * UNITS[units]).astype(np.float32)
+    extent = tuple(float(v) for v in x.max(0) - x.min(0))
+    lo, hi = PLAUSIBLE_EXTENT
+    if not lo <= max(extent) <= hi:
+        other = "cm" if units == "m" else "m"
+        alt = max(extent) / UNITS[units] * UNITS[other]
+        hint = (f"; read in {other} they would span {alt:.4g} m: give units {other!r} "
+                f"(--units {other})" if lo <= alt <= hi else
+                "; in neither unit do they span a building: check the columns")
+        raise SpcoaError(f"the positions read in {units} span {extent[0]:.4g} m x "
+                         f"{extent[1]:.4g} m, expected {lo} m to {hi / 1000:g} km{hint}",
+                         path=path)
+    return x, extent
+
+
+def read_sentences(path: Path, encoding: str | None = None) -> tuple[tuple[str, ...], ...]:
+    """Per utterance its transcriptions, comma-separated on one line (a trailing comma ends
+    none); words separated by single spaces."""
+    out = []
+    for number, line in numbered_lines(path, encoding):
+        alts = tuple(" ".join(a.split()) for a in line.split(",") if a.strip())
+        if not alts:
+            raise SpcoaError("expected a transcript (words separated by spaces)", path=path,
+                             line=number)
+        out.append(alts)
+    return tuple(out)
+
+
+def read_indices(path: Path, encoding: str | None = None, what: str = "labels") -> np.ndarray:
+    """Whole numbers >= 0, int32 [n]: one a line or separated by commas (labels, place indices)."""
+    values = read_values(path, encoding)
+    if (values != np.round(values)).any() or (values < 0).any():
+        raise SpcoaError(f"expected whole {what} >= 0", path=path)
+    return values.astype(np.int32)
+
+
+def read_name_lines(path: Path, encoding: str | None = None) -> list[tuple[str, ...]]:
+    """The names file: per line the romaji names of one label, place or block (commas)."""
+    lines = []
+    for number, line in numbered_lines(path, encoding):
+        names = tuple(a.strip() for a in line.split(",") if a.strip())
+        if not names:
+            raise SpcoaError("expected one or more names separated by commas", path=path,
+                             line=number)
+        lines.append(names)
+    if not lines:
+        raise SpcoaError("expected a line of names per label, place or block, the file is empty",
+                         path=path)
+    return lines
+
+
+class Naming(NamedTuple):
+    """How the lines of a names file map onto the teachings."""
+
+    place_names: tuple[tuple[str, ...], ...]  # per label, the names of its lines merged
+    rule: str                                 # "label" | "place" | "block"
+    line_of: np.ndarray                       # [N] the names line of each teaching
+
+
+def assign_names(lines: list[tuple[str, ...]], labels: np.ndarray, places: np.ndarray | None,
+                 path: Path) -> Naming:
+    """Names per label, per place index or per equal block of teachings: the rule the counts
+    fit (where several fit alike, the one that also tells the places apart). No rule fitting,
+    or two fitting with different names, is an error naming the counts."""
+    n, m, n_labels = len(labels), len(lines), int(labels.max()) + 1
+    fits, misfits = {}, []
+    if m == n_labels:
+        fits["label"] = labels
+    else:
+        misfits.append(f"one per label ({n_labels})")
+    if places is not None:
+        if int(places.max()) + 1 == m:  # place indices from 0
+            fits["place"] = places
+        elif places.min() >= 1 and places.max() == m:  # from 1
+            fits["place"] = places - 1
+        else:
+            misfits.append(f"one per place of {PLACES} (places {places.min()}..{places.max()})")
+    if n % m:
+        misfits.append(f"one per equal block of teachings ({n} do not split into {m} blocks)")
+    else:
+        block = np.arange(n) // (n // m)
+        mixed = [b for b in range(m) if len(set(labels[block == b].tolist())) > 1]
+        if mixed:
+            b = mixed[0]
+            misfits.append(f"one per equal block of {n // m} teachings of one label (block {b + 1} "
+                           f"has labels {sorted(set(labels[block == b].tolist()))})")
+        else:
+            fits["block"] = block
+    if not fits:
+        raise SpcoaError(f"labels go up to {n_labels - 1} but there are {m} names lines "
+                         f"(expected {', or '.join(misfits)})", path=path)
+    named = {rule: _merge(lines, line_of, labels, n_labels) for rule, line_of in fits.items()}
+    if len(set(named.values())) > 1:
+        rules = " and ".join(f"one per {rule}" for rule in named)
+        raise SpcoaError(f"the {m} names lines fit {rules}, which name the labels differently "
+                         f"(expected a file that fits one rule only)", path=path)
+    rule = next(r for r in ("place", "block", "label") if r in fits)  # the finest places
+    return Naming(named[rule], rule, fits[rule])
+
+
+def _merge(lines, line_of, labels, n_labels) -> tuple[tuple[str, ...], ...]:
+    """Per label, the distinct names of the lines of its teachings, in line order."""
+    merged: list[list[str]] = [[] for _ in range(n_labels)]
+    for line in sorted(set(zip(line_of.tolist(), labels.tolist()))):
+        names, label = lines[line[0]], line[1]
+        merged[label] += [name for name in names if name not in merged[label]]
+    return tuple(tuple(names) for names in merged)
+
+
+class _Teaching(NamedTuple):
+    x: np.ndarray
+    steps: np.ndarray | None
+    alternatives: tuple[tuple[str, ...], ...]
+    labels: np.ndarray | None
+    places: np.ndarray | None
+    naming: Naming | None
+    extent: tuple[float, float]
+
+
+def _read_teaching(positions: Positions, positions_path: Path, sentences: Path,
+                   labels: Path | None, names: Path | None, places: Path | None, units: str,
+                   encoding: str | None) -> _Teaching:
+    x, extent = in_metres(positions, units, positions_path)
+    n = len(x)
+    alternatives = read_sentences(sentences, encoding)
+    label_values = None if labels is None else read_indices(labels, encoding)
+    place_values = None if places is None else read_indices(places, encoding, "place indices")
+    for path, values in ((sentences, alternatives), (labels, label_values),
+                         (places, place_values)):
+        if values is not None and len(values) != n:
+            raise SpcoaError(f"expected {n} entries like {positions_path.name}, got "
+                             f"{len(values)}", path=path)
+    naming = None
+    if names is not None:
+        if label_values is None:
+            raise SpcoaError("names are given per label: the labels file is needed too",
+                             path=names)
+        naming = assign_names(read_name_lines(names, encoding), label_values, place_values, names)
+    return _Teaching(x, positions.steps, alternatives, label_values, place_values, naming, extent)
+
+
+def _first_present(folder: Path, names: tuple[str, ...]) -> Path:
+    for name in names:
+        if (folder / name).is_file():
+            return folder / name
+    raise SpcoaError(f"required file is missing (expected one of {', '.join(names)})",
+                     path=folder / names[0])
+
+
+def read_map(folder: Path, encoding: str | None = None) -> tuple[OccupancyGrid | None, str | None]:
+    """The folder's map and a note: ``map/MAP_bm.csv``, else the one ROS ``map/*.yaml`` (or
+    ``*.yaml``); (None, None) when it has none."""
+    if (folder / sigverse.CSV_MAP).is_file():
+        return sigverse.read_csv_map(folder / sigverse.CSV_MAP, encoding), None
     yamls = sorted((folder / "map").glob("*.yaml")) or sorted(folder.glob("*.yaml"))
-    if len(yamls) != 1:
-        found = ", ".join(p.name for p in yamls) or "none"
-        raise SpcoaError(f"expected {CSV_MAP} or exactly one ROS map map/*.yaml, found {found}",
-                         path=folder)
-    from spcoa_jax.world.ros_map import read_ros_map  # another module's format, needed rarely
-
-    return read_ros_map(yamls[0])
-
-
-def reconstruct_heading(xy: np.ndarray, controls: np.ndarray, xy0: np.ndarray) -> np.ndarray:
-    """Yaw [T] after each control: the direction of motion on translating steps (reversed when
-    backing up), interpolated in time through rotation-only steps around the commanded turns."""
-    d = np.diff(np.vstack([xy0[None], xy]), axis=0)
-    moving = (np.hypot(d[:, 0], d[:, 1]) > MIN_TRANS) & (controls[:, 1] != 0)
-    if not moving.any():
-        return STEP_ROT * np.cumsum(controls[:, 0]).astype(np.float64)
-    commanded = STEP_ROT * np.cumsum(controls[:, 0])
-    direction = np.arctan2(d[:, 1], d[:, 0]) + np.where(controls[:, 1] < 0, np.pi, 0.0)
-    residual = np.unwrap(direction[moving] - commanded[moving])
-    t = np.arange(len(xy))
-    return commanded + np.interp(t, t[moving], residual)
+    if len(yamls) > 1:
+        raise SpcoaError(f"expected {sigverse.CSV_MAP} or one ROS map map/*.yaml, found "
+                         f"{', '.join(p.name for p in yamls)}", path=folder)
+    if not yamls:
+        return None, None
+    ros = load_ros_map(yamls[0])
+    return ros.grid, ros.note
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-def read_stream(folder: Path, encoding: str | None = None):
-    """``stream_data/<run>_{ut,xt,zt}.csv`` as (controls int8 [T,2], odometry xy [T,2] m,
-    ranges [T,B] m); None when the folder has no stream."""
-    stream_dir = folder / "stream_data"
-    runs = sorted(p.name[:-len("_ut.csv")] for p in stream_dir.glob("*_ut.csv"))
-    if not runs:
-        return None
-    if len(runs) > 1:
-        raise SpcoaError(f"expected one run, found {', '.join(runs)}", path=stream_dir)
-    paths = {k: stream_dir / f"{runs[0]}_{k}.csv" for k in ("ut", "xt", "zt")}
-    controls = read_table(paths["ut"], encoding=encoding)
-    xy = read_table(paths["xt"], encoding=encoding)
-    ranges = read_table(paths["zt"], encoding=encoding)
-    if controls.shape[1] != 2 or not np.isin(controls, (-1.0, 0.0, 1.0)).all():
-        raise SpcoaError("expected 2 columns (rotate, translate) of -1, 0 or 1", path=paths["ut"])
-    if xy.shape[1] != 2:
-        raise SpcoaError(f"expected 2 columns (x, y in cm), got {xy.shape[1]}", path=paths["xt"])
-    for key in ("xt", "zt"):
-        rows = {"xt": xy, "zt": ranges}[key].shape[0]
-        if rows != controls.shape[0]:
-            raise SpcoaError(f"expected {controls.shape[0]} rows like {paths['ut'].name}, got "
-                             f"{rows}", path=paths[key])
-    if (ranges <= 0).any():
-        row = int(np.argwhere(ranges <= 0)[0, 0])
-        raise SpcoaError("expected positive ranges", path=paths["zt"], line=row + 1)
-    return controls.astype(np.int8), xy * CM, ranges * CM
-
-
-def build_stream(controls: np.ndarray, xy: np.ndarray, ranges: np.ndarray,
-                 teach_steps: np.ndarray | None, x_true: np.ndarray | None):
-    """Odometry poses [T, 3] and the project's ``Stream`` from the raw stream arrays (metres)."""
-    first = controls[0].astype(np.float64)
-    # the first control has no earlier position, so take its heading from the next steps
-    # and undo it nominally to get the pose before u[0]
-    yaw_guess = reconstruct_heading(xy, controls, xy[0])[0]
-    xy0 = xy[0] - first[1] * STEP_TRANS * np.array([np.cos(yaw_guess), np.sin(yaw_guess)])
-    yaw = reconstruct_heading(xy, controls, xy0)
-    yaw0 = yaw[0] - first[0] * STEP_ROT
-    odom = np.column_stack([xy, _wrap(yaw)])
-    x0 = np.array([*xy0, _wrap(yaw0)])
-    u = odometry_increments(np.vstack([x0[None], odom]).astype(np.float32), min_trans=MIN_TRANS)
-    truth = odom.copy()
-    if x_true is not None and teach_steps is not None:
-        truth = interpolate_truth(np.vstack([x0[None], odom]), teach_steps + 1, x_true)
-        x0, truth = truth[0], truth[1:]
-    stream = Stream(np.asarray(u, np.float32), ranges.astype(np.float32),
-                    truth.astype(np.float32), x0.astype(np.float32))
-    return odom.astype(np.float32), stream
-
-
-def interpolate_truth(odom: np.ndarray, known: np.ndarray, x_known: np.ndarray,
-                      min_length: float = 0.1) -> np.ndarray:
-    """Poses [T, 3] through known positions ``x_known [K, 2]`` at rows ``known [K]`` of the
-    odometry poses ``odom [T, 3]``: each stretch of odometry between consecutive known rows
-    turned and scaled about its start onto the true displacement (poses and headings alike),
-    the first and last transforms extended before and after the known rows.
-
-    Odometry that drifts by a slowly turning heading reaches the second known position along a
-    path that is its own, turned; a linearly interpolated correction instead cuts the corner.
-    A stretch whose odometry moves less than ``min_length`` (m) has no direction to turn, and
-    its correction is interpolated linearly in time instead.
-    """
-    order = np.argsort(known)
-    known, x_known = np.asarray(known)[order], np.asarray(x_known, np.float64)[order]
-    odom = np.asarray(odom, np.float64)
-    if len(known) < 2:
-        shift = x_known[0] - odom[known[0], :2] if len(known) else np.zeros(2)
-        return odom + np.array([*shift, 0.0])
-    t = np.arange(len(odom))
-    # stretch k runs over rows (known[k], known[k+1]]; rows outside take the nearest stretch
-    k = np.clip(np.searchsorted(known, t, side="left") - 1, 0, len(known) - 2)
-    a, b = known[k], known[k + 1]
-    v = odom[known[1:], :2] - odom[known[:-1], :2]
-    w = x_known[1:] - x_known[:-1]
-    v_c, w_c = v[:, 0] + 1j * v[:, 1], w[:, 0] + 1j * w[:, 1]
-    turned = np.abs(v_c) >= min_length
-    similarity = np.where(turned, w_c / np.where(turned, v_c, 1.0), 1.0)[k]
-    rel = (odom[:, 0] - odom[a, 0]) + 1j * (odom[:, 1] - odom[a, 1])
-    frac = np.clip((t - a) / np.maximum(b - a, 1), 0.0, 1.0)
-    # linear fallback: the end-point mismatch of the plain shift, spread over the stretch
-    miss = (w_c - v_c)[k] * np.where(turned[k], 0.0, frac)
-    pos = (x_known[k, 0] + 1j * x_known[k, 1]) + similarity * rel + miss
-    yaw = _wrap(odom[:, 2] + np.angle(similarity))
-    return np.column_stack([pos.real, pos.imag, yaw])
-
-
-def _align(codes: tuple[str, ...], n_blocks: int, block_size: int, path: Path) -> np.ndarray:
-    """File row (in the grouped files) of each teaching, in teaching order."""
-    unknown = sorted(set(codes) - set(SIGVERSE_V2_BLOCKS))
-    if unknown:
-        raise SpcoaError(f"unknown place codes {unknown} (expected {sorted(SIGVERSE_V2_BLOCKS)})",
-                         path=path)
-    block = np.array([SIGVERSE_V2_BLOCKS[c] for c in codes])
-    if n_blocks != len(SIGVERSE_V2_BLOCKS) or (np.bincount(block, minlength=n_blocks)
-                                               != block_size).any():
-        raise SpcoaError(f"expected each of the {len(SIGVERSE_V2_BLOCKS)} codes "
-                         f"{block_size} times, one block of sentences each", path=path)
-    # the k-th teaching at a place takes the k-th sentence of its block
-    order = np.argsort(block, kind="stable")
-    rank = np.empty(len(block), np.int64)
-    rank[order] = np.arange(len(block)) - np.repeat(np.arange(n_blocks) * block_size, block_size)
-    return block * block_size + rank
-
-
-def read_names(path: Path, labels: np.ndarray, encoding: str | None):
-    """Per-label name alternatives, and the label blocks the names lines stand for (or None)."""
-    lines = [(n, tuple(a.strip() for a in s.split(",") if a.strip())) for n, s in
-             _lines(path, encoding)]
-    n_labels = int(labels.max()) + 1
-    if len(lines) == n_labels:
-        return tuple(names for _, names in lines), None
-    size = len(labels) // len(lines) if lines and len(labels) % len(lines) == 0 else 0
-    blocks = labels.reshape(len(lines), size) if size else None
-    if blocks is None or (blocks != blocks[:, :1]).any():
-        raise SpcoaError(f"labels go up to {n_labels - 1} but there are {len(lines)} names lines "
-                         f"(expected one per label, or one per equal block of one label)",
-                         path=path)
-    merged = [[] for _ in range(n_labels)]
-    for (_, names), label in zip(lines, blocks[:, 0]):
-        merged[label] += [n for n in names if n not in merged[label]]
-    if not all(merged):
-        missing = [k for k, m in enumerate(merged) if not m]
-        raise SpcoaError(f"no names for labels {missing}", path=path)
-    return tuple(tuple(m) for m in merged), size
-
-
-def load_spcodataset(path: str | os.PathLike, encoding: str | None = None) -> SpCoData:
-    """Load a SpCoDataset folder (SIGVerseV2 layout or the others, see the module docstring).
+def load_spcodataset(path: str | os.PathLike, encoding: str | None = None,
+                     units: str | None = None) -> SpCoData:
+    """Load a SpCoDataset folder in any of its layouts (see docs/datasets.md).
 
     Args:
-      path: the folder holding ``Data_position_X_To.csv`` and the other files.
+      path: the folder holding the positions, sentences, labels and names files.
       encoding: text encoding of every file; default UTF-8, falling back to Shift-JIS.
+      units: "m" or "cm", the unit of the positions files; default the layout's own.
     Returns:
       ``SpCoData`` in teaching-time order, metres.
     Raises:
-      SpcoaError: a file is missing or malformed (the message names it and the line).
+      SpcoaError: a file is missing or malformed, the counts of the files disagree, or the
+        positions span no building in their unit (the message names the file and the line).
     """
     folder = Path(path)
     if not folder.is_dir():
         raise SpcoaError("expected a SpCoDataset folder", path=folder)
-    x, steps = read_positions(folder / POSITIONS, encoding)
-    n = len(x)
-    sentences = tuple(" ".join(s.split()) for _, s in _lines(folder / SENTENCES, encoding))
-    label_table = read_table(folder / LABELS, encoding=encoding)
-    labels = label_table.ravel()
-    if (labels != np.round(labels)).any() or (labels < 0).any():
-        raise SpcoaError("expected whole labels >= 0", path=folder / LABELS)
-    labels = labels.astype(np.int32)
-    for name, count in ((SENTENCES, len(sentences)), (LABELS, len(labels))):
-        if count != n:
-            raise SpcoaError(f"expected {n} entries like {POSITIONS}, got {count}",
-                             path=folder / name)
-    place_names, block_size = read_names(folder / NAMES, labels, encoding)
+    positions_path = _first_present(folder, POSITIONS)
+    positions = read_positions(positions_path, encoding)
+    units = check_units(units) if units else layout_units(folder, positions)
+    places_path = folder / PLACES if (folder / PLACES).is_file() else None
+    t = _read_teaching(positions, positions_path, _first_present(folder, SENTENCES),
+                       folder / LABELS, folder / NAMES, places_path, units, encoding)
+    n, steps, alternatives, labels, places = len(t.x), t.steps, t.alternatives, t.labels, t.places
 
     x_true = None
     if (folder / POSITIONS_TRUE).is_file():
-        x_true, true_steps = read_positions(folder / POSITIONS_TRUE, encoding)
-        if len(x_true) != n or (steps is not None and true_steps is not None
-                                and (true_steps != steps).any()):
-            raise SpcoaError(f"expected the {n} teachings of {POSITIONS} with the same steps",
-                             path=folder / POSITIONS_TRUE)
+        true = read_positions(folder / POSITIONS_TRUE, encoding)
+        if len(true.xy) != n or (steps is not None and true.steps is not None
+                                 and (true.steps != steps).any()):
+            raise SpcoaError(f"expected the {n} teachings of {positions_path.name} with the same "
+                             f"steps", path=folder / POSITIONS_TRUE)
+        x_true = (true.xy * UNITS[units]).astype(np.float32)
     place_codes = None
     if (folder / CODES).is_file():
-        entries = _lines(folder / CODES, encoding)
-        if len(entries) != n:
-            raise SpcoaError(f"expected {n} lines 'code,step' like {POSITIONS}, got "
-                             f"{len(entries)}", path=folder / CODES)
-        cells = [s.split(",") for _, s in entries]
-        for (number, _), c in zip(entries, cells):
-            if len(c) != 2 or not c[1].strip().isdigit():
-                raise SpcoaError("expected 'code,step' with a whole step", path=folder / CODES,
-                                 line=number)
-        place_codes = tuple(c[0].strip() for c in cells)
-        code_steps = np.array([int(c[1]) for c in cells])
+        place_codes, code_steps = sigverse.read_codes(folder / CODES, n, encoding)
         if steps is not None and (code_steps != steps).any():
-            raise SpcoaError(f"expected the steps of {POSITIONS}", path=folder / CODES)
+            raise SpcoaError(f"expected the steps of {positions_path.name}", path=folder / CODES)
         steps = code_steps
-        if block_size:
-            rows = _align(place_codes, n // block_size, block_size, folder / CODES)
-            sentences = tuple(sentences[r] for r in rows)
+        if t.naming.rule == "block":
+            blocks = int(t.naming.line_of.max()) + 1
+            rows = sigverse.align_blocks(place_codes, blocks, n // blocks, folder / CODES)
+            alternatives = tuple(alternatives[r] for r in rows)
             labels = labels[rows]
+            places = None if places is None else places[rows]
+        if places is None:
+            places = np.unique(np.asarray(place_codes), return_inverse=True)[1].astype(np.int32)
+    if places is None and t.naming.rule == "block":
+        places = t.naming.line_of.astype(np.int32)
 
-    grid = read_map(folder, encoding)
-    raw = read_stream(folder, encoding)
+    grid, map_note = read_map(folder, encoding)
+    raw = sigverse.read_stream(folder, encoding)
     teach_steps = None if steps is None else (steps - 1).astype(np.int32)
     stream = odom = controls = sensor = None
     if raw is not None:
         controls, xy, ranges = raw
         if teach_steps is not None and (teach_steps >= len(controls)).any():
             raise SpcoaError(f"teaching step {int(teach_steps.max()) + 1} is beyond the "
-                             f"{len(controls)} stream steps", path=folder / POSITIONS)
-        odom, stream = build_stream(controls, xy, ranges, teach_steps, x_true)
-        sensor = sigverse_sensor(ranges.shape[1])
-    return SpCoData(x, x_true, teach_steps, sentences, labels, place_names, place_codes, grid,
-                    stream, odom, controls, sensor)
+                             f"{len(controls)} stream steps", path=positions_path)
+        odom, stream = sigverse.build_stream(controls, xy, ranges, teach_steps, x_true)
+        sensor = sigverse.sigverse_sensor(ranges.shape[1])
+    return SpCoData(t.x, x_true, teach_steps, tuple(a[0] for a in alternatives), labels,
+                    t.naming.place_names, place_codes, grid, stream, odom, controls, sensor,
+                    places, alternatives, units, t.extent, (map_note,) if map_note else ())
+
+
+def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLike,
+                        labels: str | os.PathLike | None = None,
+                        names: str | os.PathLike | None = None, *, units: str = "m",
+                        encoding: str | None = None) -> SpCoData:
+    """Teaching data in no known layout, file by file, in the folder layouts' formats.
+
+    Args:
+      positions: ``x, y`` | ``step, x, y`` | ``x, y, sin, cos`` | ``step, x, y, sin, cos``.
+      sentences: one utterance a line, words separated by spaces (alternatives by commas).
+      labels: the concept label of each utterance (one a line, or comma-separated); without
+        them there is nothing to score against.
+      names: the place names per label, place block or label (see :func:`assign_names`).
+      units: the unit of the positions, "m" or "cm".
+      encoding: text encoding of every file; default UTF-8, falling back to Shift-JIS.
+    Returns:
+      ``SpCoData`` without map, stream or true positions.
+    """
+    positions_path = Path(positions)
+    t = _read_teaching(read_positions(positions_path, encoding), positions_path,
+                       Path(sentences), None if labels is None else Path(labels),
+                       None if names is None else Path(names), None, check_units(units),
+                       encoding)
+    place_names = () if t.naming is None else t.naming.place_names
+    places = (t.naming.line_of.astype(np.int32) if t.naming is not None
+              and t.naming.rule == "block" else None)
+    teach_steps = None if t.steps is None else (t.steps - 1).astype(np.int32)
+    return SpCoData(t.x, None, teach_steps, tuple(a[0] for a in t.alternatives), t.labels,
+                    place_names, None, None, None, None, None, None, places, t.alternatives,
+                    units, t.extent, ())
+
+
+def load_teaching(data: str | os.PathLike | None = None, *, positions=None, sentences=None,
+                  labels=None, names=None, units: str | None = None,
+                  encoding: str | None = None) -> SpCoData:
+    """A dataset folder (``data``) or explicit files, as a command's options give them."""
+    explicit = {"positions": positions, "sentences": sentences, "labels": labels, "names": names}
+    if data is not None:
+        given = [k for k, v in explicit.items() if v is not None]
+        if given:
+            raise SpcoaError(f"a dataset folder or explicit files, not both (got --data and "
+                             f"--{given[0]})", key=given[0])
+        return load_spcodataset(data, encoding, units)
+    for key in ("positions", "sentences"):
+        if explicit[key] is None:
+            raise SpcoaError("explicit files need --positions and --sentences", key=key)
+    return load_teaching_files(positions, sentences, labels, names, units=units or "m",
+                               encoding=encoding)
+
+
+def position_report(data: SpCoData) -> dict:
+    """What a command's JSON says of the positions it read: their unit, their extent in
+    metres and the loader's notes."""
+    out = {"units": data.units, "extent_m": [round(v, 3) for v in data.extent]}
+    if data.notes:
+        out["notes"] = list(data.notes)
+    return out

@@ -1,0 +1,42 @@
+"""``spcoa calibrate``: fit the sensor and motion models to a stream whose poses are known (a
+built-in world's trial, or a dataset's teaching steps) and print the fitted values."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from spcoa_jax.localize.calibrate import (calibrate, dataset_calibration_data,
+                                          world_calibration_data)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--world", choices=["room", "floor"], help="a built-in world trial (exact poses)")
+    source.add_argument("--data", help="a SpCoDataset folder with stream_data/ (e.g. SIGVerseV2)")
+    parser.add_argument("--seed", type=int, default=0, help="trial of the built-in world (default 0)")
+    parser.add_argument("--steps", type=int, default=500, help="Adam steps per fit (default 500)")
+    parser.add_argument("--scans", type=int, default=1000,
+                        help="scans for the sensor fit, evenly spread (default 1000); with --data "
+                             "the teaching steps are used unless --track is given")
+    parser.add_argument("--track", action="store_true",
+                        help="with --data: fit on the interpolated track at every step instead of "
+                             "at the teaching steps only (biased, see localize/calibrate.py)")
+    parser.add_argument("--fov-deg", type=float, default=None,
+                        help="initial field of view (default: the source's sensor)")
+    parser.add_argument("--short", action="store_true",
+                        help="fit the likelihood field with short readings (z_short, lambda_short "
+                             "with the rest; sensor.ShortReadings)")
+    parser.add_argument("--range-bias", type=float, default=0.0,
+                        help="with --short: metres past the cast range where the short readings "
+                             "end (ShortParams.range_bias, not fitted; default 0)")
+    parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
+
+
+def main(args: argparse.Namespace) -> int:
+    data = (world_calibration_data(args.world, args.seed) if args.world else
+            dataset_calibration_data(args.data, track=args.track))
+    fitted = calibrate(data, steps=args.steps, scans=args.scans, fov_deg=args.fov_deg,
+                       short=args.short, range_bias=args.range_bias)
+    print(json.dumps({"source": args.world or str(args.data), **fitted}))
+    return 0

@@ -1,0 +1,49 @@
+"""The words a learner hears in its teaching sentences, as the counts O_{t,B} that spatial
+concepts are learned from: the sentences' own words (transcripts), or their simulated
+recognition segmented by one of :data:`~spcoa_jax.speech.segment.METHODS`."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from spcoa_jax.speech.recognizer import recognize
+from spcoa_jax.speech.segment import segment
+from spcoa_jax.speech.syllables import kana_to_syllables, romaji_to_syllables, sentence_to_words
+
+TRANSCRIPTS = "transcripts"
+"""The corpus of the sentences' own words (no recognition)."""
+
+
+class Corpus(NamedTuple):
+    """O_{t,B} and what its columns mean."""
+
+    O: np.ndarray                     # [N, V] float32 word counts per sentence
+    vocab: tuple[str, ...]            # each column's word as written (kana or romaji)
+    syllables: list                   # each column's word as a syllable tuple
+
+
+def transcript_corpus(sentences) -> Corpus:
+    """The sentences' own words (spaced kana), vocabulary in sorted order."""
+    vocab = sorted({w for s in sentences for w in s.split()})
+    index = {w: j for j, w in enumerate(vocab)}
+    O = np.zeros((len(sentences), len(vocab)), np.float32)
+    for t, s in enumerate(sentences):
+        for w in s.split():
+            O[t, index[w]] += 1.0
+    return Corpus(O, tuple(vocab), [tuple(kana_to_syllables(w)) for w in vocab])
+
+
+def heard_corpus(key, sentences, words: str = TRANSCRIPTS, iterations: int = 100) -> Corpus:
+    """The sentences as ``words`` hears them: :data:`TRANSCRIPTS`, or the default simulated
+    recognizer's lattices segmented by latticelm (``lattice``), 1-best NPYLM (``nbest1``) or
+    bag of syllables (``bos``) with ``iterations`` sweeps."""
+    if words == TRANSCRIPTS:
+        return transcript_corpus(sentences)
+    k_rec, k_seg = jax.random.split(key)
+    spoken = [[s for w in sentence_to_words(x) for s in w] for x in sentences]
+    seg = segment(k_seg, recognize(k_rec, spoken).lattices, method=words, iterations=iterations)
+    return Corpus(np.asarray(seg.O, np.float32), tuple(seg.vocab),
+                  [tuple(romaji_to_syllables(v)) for v in seg.vocab])

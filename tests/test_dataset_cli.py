@@ -1,0 +1,72 @@
+"""The data options of the commands: explicit files and units for ``spcoa learn``, lattice
+folders and formats for ``spcoa segment``; what their JSON reports of the data read."""
+
+from __future__ import annotations
+
+import json
+
+from spcoa_jax.cli import main
+from spcoa_jax.speech.lattice import chain
+from spcoa_jax.speech.openfst import write_openfst, write_symbols
+from spcoa_jax.speech.openfst_binary import write_fst_binary
+from spcoa_jax.speech.syllables import kana_to_syllables
+
+SENTENCES = ["ここ わ だいどころ", "だいどころ です", "げんかん です", "ここ わ げんかん"]
+
+
+def _files(folder):
+    (folder / "p.txt").write_text("0.0 0.0\n0.3 0.1\n5.0 4.0\n5.2 4.1\n")
+    (folder / "s.txt").write_bytes("\n".join(SENTENCES).encode("cp932"))
+    (folder / "l.txt").write_text("0,0,1,1\n")
+    (folder / "n.txt").write_text("daidokoro\ngeNkaN\n")
+    return folder
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, (json.loads(out.strip().splitlines()[-1]) if code == 0 else err)
+
+
+SHORT = ("--seeds", "1", "--chains", "2", "--iterations", "3", "--json")
+
+
+def test_learn_from_explicit_files(tmp_path, capsys):
+    f = _files(tmp_path)
+    code, result = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
+                        str(f / "s.txt"), *SHORT)
+    assert code == 0 and result["units"] == "m" and result["extent_m"] == [5.2, 4.1]
+    assert "ARI_C" not in result and "ARI_i" not in result and "PAR_name" not in result
+    code, result = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
+                        str(f / "s.txt"), "--labels", str(f / "l.txt"), "--names",
+                        str(f / "n.txt"), *SHORT)
+    assert code == 0 and {"ARI_C", "ARI_i", "PAR_name"} <= set(result)
+
+
+def test_learn_refuses_an_implausible_unit(tmp_path, capsys):
+    f = _files(tmp_path)
+    code, err = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
+                     str(f / "s.txt"), "--units", "cm", *SHORT)
+    assert code == 2 and "p.txt: the positions read in cm span 0.052 m x 0.041 m" in err
+    assert "read in m they would span 5.2 m: give units 'm' (--units m)" in err
+    code, err = _run(capsys, "learn", "--positions", str(f / "p.txt"), *SHORT)
+    assert code == 2 and "explicit files need --positions and --sentences" in err
+
+
+def test_segment_reads_binaries_on_request(tmp_path, capsys):
+    write_symbols(tmp_path / "isyms.txt")
+    for k, kana in enumerate(SENTENCES):
+        lattice = chain(kana_to_syllables(kana.replace(" ", "")), -1.0)
+        write_openfst(tmp_path / f"{k:03d}.txt", lattice)
+        write_fst_binary(tmp_path / f"{k:03d}.fst", lattice)
+    (tmp_path / "fstlist.txt").write_text("".join(f"/elsewhere/{k:03d}.fst\n" for k in range(4)))
+    (tmp_path / "reference.txt").write_text("\n".join(SENTENCES) + "\n")
+    runs = {}
+    for fmt in ("auto", "fst"):
+        code, runs[fmt] = _run(capsys, "segment", "--lattices", str(tmp_path), "--reference",
+                               str(tmp_path / "reference.txt"), "--iterations", "2",
+                               "--lattice-format", fmt, "--json")
+        assert code == 0
+    assert runs["auto"]["lattices"] == {"utterances": 4, "order": "fstlist.txt", "txt": 4}
+    assert runs["fst"]["lattices"] == {"utterances": 4, "order": "fstlist.txt", "fst": 4}
+    assert runs["fst"]["PAR_sentence"] == runs["auto"]["PAR_sentence"]

@@ -1,0 +1,70 @@
+"""The package's shape: dependencies flow one way (DESIGN.md's layout).
+
+Every import counts, function-local ones included: ``cli`` is imported by nothing else, no two
+subpackages of ``spcoa_jax`` import each other, and ``kernels`` imports nothing of the project.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module ``path`` imports, at any depth of its code."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+            found |= {f"{node.module}.{a.name}" for a in node.names}
+    return found
+
+
+def _part(module: str) -> str | None:
+    """The part of the project a module belongs to: ``kernels``, a subpackage of ``spcoa_jax``
+    (``spcoa_jax.robot``), or ``spcoa_jax`` itself for its top-level modules."""
+    parts = module.split(".")
+    if parts[0] == "kernels":
+        return "kernels"
+    if parts[0] != "spcoa_jax":
+        return None
+    if len(parts) > 1 and (ROOT / "spcoa_jax" / parts[1]).is_dir():
+        return f"spcoa_jax.{parts[1]}"
+    return "spcoa_jax"
+
+
+def _graph() -> dict[str, set[str]]:
+    """part → the other parts its modules import."""
+    edges: dict[str, set[str]] = defaultdict(set)
+    for path in list((ROOT / "spcoa_jax").rglob("*.py")) + list((ROOT / "kernels").rglob("*.py")):
+        module = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+        src = _part(module)
+        for imported in _imports(path):
+            dst = _part(imported)
+            if dst is not None and dst != src:
+                edges[src].add(dst)
+    return edges
+
+
+def test_only_cli_imports_cli():
+    offenders = {src for src, dsts in _graph().items() if "spcoa_jax.cli" in dsts}
+    assert offenders <= {"spcoa_jax"}, f"modules outside spcoa_jax/cli/ import it: {offenders}"
+    top = [p.name for p in (ROOT / "spcoa_jax").glob("*.py")
+           if "spcoa_jax.cli" in {_part(m) for m in _imports(p)}]
+    assert top == ["__main__.py"], f"top-level modules that import spcoa_jax.cli: {top}"
+
+
+def test_no_two_parts_import_each_other():
+    edges = _graph()
+    cycles = sorted({tuple(sorted((a, b))) for a, dsts in edges.items() for b in dsts
+                     if a in edges.get(b, set()) and a != "spcoa_jax" and b != "spcoa_jax"})
+    assert not cycles, f"subpackages that import each other: {cycles}"
+
+
+def test_kernels_know_nothing_of_the_project():
+    assert not (_graph().get("kernels", set()) - {"kernels"})
