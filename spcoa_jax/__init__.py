@@ -1,7 +1,50 @@
-"""spcoa-jax: SpCoA (Taniguchi, Taniguchi & Inamura, IEEE TCDS 2016) in JAX."""
+"""spcoa-jax: SpCoA (Taniguchi, Taniguchi & Inamura, IEEE TCDS 2016) in JAX.
+
+The public names, from loading data to running an experiment (docs/api.md). They are imported
+on first use (PEP 562), so ``import spcoa_jax`` and ``spcoa --help`` stay light.
+"""
+
+from __future__ import annotations
+
+import importlib
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.world.spcodataset import SpCoData, load_spcodataset
 
-__all__ = ["SpCoData", "SpcoaError", "load_spcodataset"]
 __version__ = "0.1.0"
+
+_PUBLIC = {
+    # data: datasets, explicit files, maps, built-in worlds
+    "spcoa_jax.world": ["SpCoData", "load_spcodataset", "load_teaching_files", "read_ros_map",
+                        "write_ros_map", "make_trial", "make_test_trial"],
+    "spcoa_jax.robot": ["OccupancyGrid", "RangeSensor", "OdometryNoise", "likelihood_field"],
+    # localization (the test run itself is spcoa_jax.localize.localize: here the name is the
+    # subpackage's)
+    "spcoa_jax.localize": ["Problem", "world_problem", "data_problem", "trial_problem", "stack",
+                           "MCLConfig", "MCLTrace", "Particles", "mcl", "particles_at",
+                           "particles_uniform", "speech_evidence", "utterances"],
+    # speech: recognition, lattices, word discovery
+    "spcoa_jax.speech": ["recognize", "read_lattice_folder", "segment", "Segmentation",
+                         "Corpus", "transcript_corpus", "heard_corpus"],
+    # spatial concepts
+    "spcoa_jax.concepts": ["Hyper", "Theta", "FitResult", "fit", "fit_dpm", "selected_state",
+                           "concepts_used", "log_p_O_given_x", "save_theta", "load_theta"],
+    "spcoa_jax.metrics": ["ari", "par_batch", "name_par", "localization_error", "ear"],
+    # experiments
+    "spcoa_jax.experiments": ["Teaching", "dataset_teaching", "world_teaching", "load_config",
+                              "run_experiment"],
+}
+_HOME = {name: module for module, names in _PUBLIC.items() for name in names}
+
+__all__ = ["SpcoaError", *_HOME]
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        value = getattr(importlib.import_module(_HOME[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'spcoa_jax' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

@@ -68,3 +68,29 @@ def test_no_two_parts_import_each_other():
 
 def test_kernels_know_nothing_of_the_project():
     assert not (_graph().get("kernels", set()) - {"kernels"})
+
+
+def test_every_public_name_resolves():
+    import importlib
+
+    import spcoa_jax
+
+    for package in ["spcoa_jax", "spcoa_jax.robot", "spcoa_jax.world", "spcoa_jax.localize",
+                    "spcoa_jax.speech", "spcoa_jax.concepts", "spcoa_jax.experiments",
+                    "spcoa_jax.metrics"]:
+        module = importlib.import_module(package)
+        missing = [n for n in module.__all__ if not hasattr(module, n)]
+        assert not missing, f"{package}.__all__ names what it lacks: {missing}"
+    assert spcoa_jax.fit is importlib.import_module("spcoa_jax.concepts.fit").fit
+
+
+def test_help_imports_no_heavy_dependency():
+    import subprocess
+    import sys
+
+    code = ("import sys; from spcoa_jax.cli import main\n"
+            "try: main(['--help'])\nexcept SystemExit: pass\n"
+            "print(sorted(m for m in ('jax', 'numpy', 'matplotlib', 'scipy') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"

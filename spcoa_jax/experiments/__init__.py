@@ -5,9 +5,13 @@ dataset or a generated world (:mod:`.teaching`), fitting and scoring the concept
 resumable result folder (:mod:`.runner`), and :mod:`.scale` shards the batched work over
 devices and hosts (its docstring says how to launch several hosts).
 
-    from spcoa_jax.experiments.config import load_config
-    from spcoa_jax.experiments.runner import run_experiment
+    from spcoa_jax import load_config, run_experiment
     summary = run_experiment(load_config("configs/room.toml", ["gibbs.chains=8"]), "out/room")
-
-Nothing is imported here, so ``spcoa --help`` stays fast.
 """
+
+from spcoa_jax.experiments.config import Config, load_config
+from spcoa_jax.experiments.runner import run_experiment
+from spcoa_jax.experiments.teaching import Teaching, dataset_teaching, world_teaching
+
+__all__ = ["Config", "Teaching", "dataset_teaching", "load_config", "run_experiment",
+           "world_teaching"]

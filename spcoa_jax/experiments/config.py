@@ -21,6 +21,7 @@ from typing import Any
 
 from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.tomlfile import read_toml
 from spcoa_jax.speech.segment import METHODS
 
 MODELS = ("spcoa", "dpm")
@@ -249,14 +250,7 @@ def parse_override(text: str) -> tuple[str, Any]:
 def load_config(path, overrides: list[str] = ()) -> Config:
     """Read ``path`` (TOML), apply ``--set`` overrides (each checked like a file key)."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            raw = tomllib.load(f)
-    except OSError as err:
-        raise SpcoaError(f"cannot read the config ({err.strerror})", path=path) from err
-    except tomllib.TOMLDecodeError as err:
-        raise SpcoaError(f"expected TOML ({err})", path=path) from err
-    config = from_dict(raw, path)
+    config = from_dict(read_toml(path, "config"), path)
     for text in overrides:
         dotted, value = parse_override(text)
         config = with_value(config, dotted, value, where="--set")

@@ -1,23 +1,22 @@
 """Named presets: the tuned settings of localization per data source, as typed settings.
 
-The values are data, in ``configs/presets/<name>.toml`` (one line each on what it is and how it
-was obtained; the tuning history is in docs/log.md). Each file is read once, when this module is
-imported, and every key is checked: a missing, unknown or mistyped one raises
-:class:`~spcoa_jax.errors.SpcoaError` naming the file and the key. The folder is found from this
-module's own path, so it does not depend on the working directory; that holds for the source
-tree and for an editable install (``pip install -e .``).
+The values are data, in ``spcoa_jax/presets/<name>.toml`` (one line each on what it is and how
+it was obtained; the tuning history is in docs/log.md). Each file is read once, when this module
+is imported, and every key is checked: a missing, unknown or mistyped one raises
+:class:`~spcoa_jax.errors.SpcoaError` naming the file and the key. The files are package data,
+so they are found from any working directory and in any kind of install.
 """
 
 from __future__ import annotations
 
-import tomllib
 import typing
 from pathlib import Path
 from typing import NamedTuple
 
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.tomlfile import read_toml
 
-PRESETS = Path(__file__).resolve().parents[2] / "configs" / "presets"
+PRESETS = Path(__file__).resolve().parents[1] / "presets"
 
 
 class FieldSetting(NamedTuple):
@@ -123,14 +122,7 @@ T = typing.TypeVar("T", bound=tuple)
 def load_preset(name: str, kind: type[T], folder: Path = PRESETS) -> T:
     """The preset ``folder/<name>.toml`` as a ``kind`` (a NamedTuple of settings)."""
     path = folder / f"{name}.toml"
-    try:
-        with open(path, "rb") as f:
-            raw = tomllib.load(f)
-    except OSError as err:
-        raise SpcoaError(f"cannot read the preset ({err.strerror})", path=path) from err
-    except tomllib.TOMLDecodeError as err:
-        raise SpcoaError(f"expected TOML ({err})", path=path) from err
-    return _typed(kind, raw, path, "")
+    return _typed(kind, read_toml(path, "preset"), path, "")
 
 
 def _typed(kind, table, path: Path, prefix: str):
