@@ -18,12 +18,15 @@ from spcoa_jax.localize.presets import CONCEPT_MCL, SIGVERSE_V2
 from spcoa_jax.localize.problem import (arrays_only, data_problem, stack, tuned, world_problem,
                                         world_test_problem)
 from spcoa_jax.localize.run import localize, summarize
+from spcoa_jax.world.spcodataset import UNITS, load_spcodataset, position_report
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--world", choices=["room", "floor"], help="a built-in world (one trial per seed)")
     source.add_argument("--data", help="a SpCoDataset folder with stream_data/ (e.g. SIGVerseV2)")
+    parser.add_argument("--units", choices=UNITS,
+                        help="with --data: unit of the positions (default: the layout's)")
     parser.add_argument("--global", dest="global_start", action="store_true",
                         help="start from particles uniform over free space (global localization)")
     parser.add_argument("--particles", type=int, default=1000, help="M (default 1000, as in the paper)")
@@ -100,7 +103,7 @@ def main(args: argparse.Namespace) -> int:
                            global_start=args.global_start,
                            concept_proposal=args.concept_proposal),
                    in_axes=(0, 0, None, 0))
-    theta, vocab, word_weights = None, (), None
+    theta, vocab, word_weights, positions = None, (), None, {}
     if args.concepts:
         theta, vocab, _, meta = load_theta(args.concepts)
         word_weights = meta.get("word_weights")
@@ -109,7 +112,9 @@ def main(args: argparse.Namespace) -> int:
     elif args.world:
         problems = [world_problem(args.world, seed) for seed in seeds]
     else:  # one recorded stream: the trials differ only in their keys
-        problems = [data_problem(args.data, short_readings=args.short_readings,
+        data = load_spcodataset(args.data, units=args.units)
+        positions = position_report(data)
+        problems = [data_problem(data, short_readings=args.short_readings,
                                  distance_filter=args.distance_filter,
                                  tracking=not args.global_start)] * args.seeds
     knobs = dict(scan_weight=args.scan_weight, noise_scale=args.noise_scale,
@@ -130,7 +135,7 @@ def main(args: argparse.Namespace) -> int:
               "inject": args.inject, "concept_proposal": args.concept_proposal,
               "speech_likelihood": args.speech_likelihood, "speech_epsilon": args.speech_epsilon,
               "test_run": bool(args.world and args.test_run), "concepts": args.concepts,
-              "seed_offset": args.seed_offset,
+              "seed_offset": args.seed_offset, **positions,
               **{k: v for k, v in knobs.items() if v is not None},
               **summarize(err, err_s, batch.valid, batch.teach_steps)}
     if theta is not None and args.baseline:

@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from spcoa_jax.experiments.config import load_config, with_value
+from spcoa_jax.experiments.results import POSITIONS
 from spcoa_jax.experiments.runner import run_experiment
 
 
@@ -31,5 +33,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"\nspcoa run: interrupted; rerun the same command to resume into {out}",
               file=sys.stderr)
         return 130
-    print(json.dumps({"out": str(out), "summary": summary}, ensure_ascii=False))
+    printed = {"out": str(out), "summary": summary}
+    positions = Path(out) / POSITIONS
+    if positions.exists():  # a dataset run: the unit its positions were read in, their extent
+        printed["positions"] = json.loads(positions.read_text())
+    print(json.dumps(printed, ensure_ascii=False))
     return 0

@@ -21,6 +21,7 @@ from typing import Any
 
 from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.localize.presets import CONCEPT_MCL
 from spcoa_jax.tomlfile import read_toml
 from spcoa_jax.speech.segment import METHODS
 
@@ -97,9 +98,9 @@ class MCL:
     speech_likelihood: str = "conditional"  # the weight of a heard name: p(O_t | x, Θ)
                              # ("conditional") or eq. 23 as printed, p(O_t, x | Θ) ("joint");
                              # see concepts/likelihood.py
-    speech_epsilon: float = 0.1  # P(a heard name is misrecognized and says nothing of the place):
-                             # weight (1 - ε) p(O_t | x, Θ) + ε p(O_t | Θ); < 1 (see
-                             # localize/concept_mcl.py SPEECH_EPSILON)
+    speech_epsilon: float = CONCEPT_MCL.speech.epsilon  # P(a heard name is misrecognized and
+                             # says nothing of the place): weight (1 - ε) p(O_t | x, Θ) + ε p(O_t | Θ);
+                             # < 1 (the preset spcoa_jax/presets/concept_mcl.toml)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 from functools import partial
 from pathlib import Path
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -40,7 +40,7 @@ from spcoa_jax.rows import run_rows
 from spcoa_jax.speech.segment import METHODS
 from spcoa_jax.speech.syllables import sentence_to_words
 from spcoa_jax.world.scenario import make_trial
-from spcoa_jax.world.spcodataset import load_spcodataset
+from spcoa_jax.world.spcodataset import load_spcodataset, position_report
 
 
 class TrialInput(NamedTuple):
@@ -81,7 +81,7 @@ class DatasetSource:
 
     def __init__(self, folder: Path, tracking: bool = False, units: str = ""):
         self.data = load_spcodataset(folder, units=units or None)
-        self.problem = data_problem(folder, tracking=tracking)  # the test run's setting
+        self.problem = data_problem(self.data, tracking=tracking)  # the test run's setting
         self.folder = folder
 
     def trial(self) -> TrialInput:
@@ -101,13 +101,22 @@ def world_trial(source: str, key) -> TrialInput:
                       trial_problem(trial), teaching.x, None)
 
 
-def make_source(config: Config):
-    """A callable trial → TrialInput for the config's world or dataset."""
+class TrialSource(NamedTuple):
+    """trial: trial index → its TrialInput; positions: for a dataset, the unit its positions
+    were read in and their extent (:func:`~spcoa_jax.world.spcodataset.position_report`)."""
+
+    trial: Callable[[int], TrialInput]
+    positions: dict | None
+
+
+def make_source(config: Config) -> TrialSource:
+    """The trials of the config's world or dataset."""
     if config.world.source == "dataset":
         source = DatasetSource(dataset_folder(config), tracking=not config.mcl.global_start,
                                units=config.dataset.units)
-        return lambda trial: source.trial()
-    return lambda trial: world_trial(config.world.source, trial_key(config, trial))
+        return TrialSource(lambda trial: source.trial(), position_report(source.data))
+    return TrialSource(lambda trial: world_trial(config.world.source, trial_key(config, trial)),
+                       None)
 
 
 def mcl_config(config: Config, lag: int = 0) -> MCLConfig:

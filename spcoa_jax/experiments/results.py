@@ -20,6 +20,8 @@ METRICS = ("ARI_C", "ARI_i", "PAR_sentence", "PAR_name", "loc_error_m", "EAR")
 BASELINE = "mcl_baseline"
 """The plain-MCL condition of results.jsonl and localization.npz."""
 RESULTS = "results.jsonl"
+POSITIONS = "positions.json"
+"""A dataset run's unit of positions and their extent in metres."""
 
 
 def conditions(config: Config) -> list[str]:

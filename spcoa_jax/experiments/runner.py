@@ -42,9 +42,9 @@ from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments import hearing, pipeline, scale
 from spcoa_jax.experiments.config import Config, to_dict, with_value
-from spcoa_jax.experiments.results import (BASELINE, RESULTS, Progress, append_line, conditions,
-                                           read_results, save_npz, summarize, summary_markdown,
-                                           write_atomic)
+from spcoa_jax.experiments.results import (BASELINE, POSITIONS, RESULTS, Progress, append_line,
+                                           conditions, read_results, save_npz, summarize,
+                                           summary_markdown, write_atomic)
 from spcoa_jax.metrics import ear
 
 # --- the runner --------------------------------------------------------------------------
@@ -114,10 +114,12 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
     bar = Progress(trials * len(order), sum((t, c) in done for t in range(trials) for c in order),
                    stream=sys.stderr if progress else open(os.devnull, "w"))
     source = pipeline.make_source(config)
+    if writer and source.positions is not None:
+        write_atomic(out / POSITIONS, json.dumps(source.positions, indent=1).encode())
     B = config.experiment.batch
     batches = [b for b in (list(range(start, min(start + B, trials)))
                            for start in range(0, trials, B)) if any(t in todo for t in b)]
-    with _Learner(config, source, bar) as learner:
+    with _Learner(config, source.trial, bar) as learner:
         pending = learner.submit(batches[0]) if batches else []
         for k, batch in enumerate(batches):
             learned = [f.result() for f in pending]
