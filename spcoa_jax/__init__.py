@@ -1,18 +1,16 @@
 """spcoa-jax: SpCoA (Taniguchi, Taniguchi & Inamura, IEEE TCDS 2016) in JAX.
 
 The public names, from loading data to running an experiment (docs/api.md). They are imported
-on first use (PEP 562), so ``import spcoa_jax`` and ``spcoa --help`` stay light.
+on first use (:mod:`spcoa_jax._exports`), so ``import spcoa_jax`` and ``spcoa --help`` stay
+light.
 """
 
-from __future__ import annotations
-
-import importlib
-
+from spcoa_jax._exports import exports
 from spcoa_jax.errors import SpcoaError
 
 __version__ = "0.1.0"
 
-_PUBLIC = {
+_all, __getattr__, __dir__ = exports(__name__, {
     # data: datasets, explicit files, maps, built-in worlds
     "spcoa_jax.world": ["SpCoData", "load_spcodataset", "load_teaching_files", "read_ros_map",
                         "write_ros_map", "make_trial", "make_test_trial"],
@@ -32,19 +30,5 @@ _PUBLIC = {
     # experiments
     "spcoa_jax.experiments": ["Teaching", "dataset_teaching", "world_teaching", "load_config",
                               "run_experiment"],
-}
-_HOME = {name: module for module, names in _PUBLIC.items() for name in names}
-
-__all__ = ["SpcoaError", *_HOME]
-
-
-def __getattr__(name: str):
-    if name in _HOME:
-        value = getattr(importlib.import_module(_HOME[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'spcoa_jax' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(__all__)
+})
+__all__ = ["SpcoaError", *_all]

@@ -16,6 +16,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 
@@ -37,8 +38,6 @@ def run_rows(fn, *args, chunk: int, shared=(), **static):
     args = jax.device_put(args, NamedSharding(mesh, PartitionSpec("rows")))
     out = _program(fn, chunk, tuple(sorted(static.items())), mesh)(args, tuple(shared))
     if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
         out = multihost_utils.process_allgather(out, tiled=True)
     return jax.tree.map(lambda a: np.asarray(a)[:n], out)
 

@@ -97,6 +97,19 @@ def test_two_metre_columns_beside_a_sigverse_map(tmp_path):
     np.testing.assert_allclose(d.x, [[0.5, 1.0], [3.0, 1.0], [2.0, 6.5]])
 
 
+def test_sigverse_teaching_files_alone_are_cm(tmp_path):
+    """SIGVerse's step, x, y positions are cm by their layout, with no map or stream beside
+    them (what learning needs): read as metres they would span 391 m x 823 m, which the
+    plausibility check alone would let through."""
+    _write(tmp_path, "Data_position_X_To.csv", "10,-150.0,200.0\n20,241.7,-623.2\n30,0.0,0.0\n")
+    _write(tmp_path, "Data_words_jp.csv", "ここ わ だいどころ\nげんかん です\nだいどころ だ よ\n")
+    _write(tmp_path, "Correct_categorize_Ct.csv", "0,1,0\n")
+    _write(tmp_path, "Correct_place_names_list_jp.csv", "daidokoro\ngeNkaN\n")
+    d = load_spcodataset(tmp_path)
+    assert d.units == "cm" and d.grid is None
+    assert d.extent == pytest.approx((3.917, 8.232), abs=1e-4)
+
+
 def test_metres_read_as_cm_too_large_is_refused(tmp_path):
     path = _write(tmp_path, "pos.csv", "150 2000\n3200 -80000\n")
     sentences = _write(tmp_path, "s.csv", "げんかん\nだいどころ\n")

@@ -130,6 +130,8 @@ def _corrupt(data, what):
         return data[:4] + struct.pack("<i", 6) + b"const " + data[14:]
     if what == "arc type":
         return data[:14] + struct.pack("<i", 8) + b"log64   " + data[26:]
+    if what == "aligned":  # the flags, after magic, "vector", "standard" and the version
+        return data[:30] + struct.pack("<i", 4) + data[34:]
     if what == "truncated":
         return data[:-5]
     if what == "trailing":
@@ -144,6 +146,7 @@ def _corrupt(data, what):
     ("magic", f"not an OpenFST binary: magic 1234, expected {FST_MAGIC}"),
     ("const", "fst type 'const ', expected 'vector'"),
     ("arc type", "arc type 'log64   ', expected one of standard, log"),
+    ("aligned", "an aligned OpenFST binary"),
     ("truncated", r"truncated OpenFST binary: .* of state"),
     ("trailing", "3 bytes after the last of the"),
     ("nextstate", "leads to state 999"),

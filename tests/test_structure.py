@@ -26,14 +26,17 @@ def _imports(path: Path) -> set[str]:
 
 
 def _part(module: str) -> str | None:
-    """The part of the project a module belongs to: ``kernels``, a subpackage of ``spcoa_jax``
-    (``spcoa_jax.robot``), or ``spcoa_jax`` itself for its top-level modules."""
+    """The part of the project a module belongs to: ``kernels``, a subpackage or a top-level
+    module of ``spcoa_jax`` (``spcoa_jax.robot``, ``spcoa_jax.metrics``), or ``spcoa_jax`` for
+    the package's ``__init__`` (which names the public API of every part)."""
     parts = module.split(".")
     if parts[0] == "kernels":
         return "kernels"
     if parts[0] != "spcoa_jax":
         return None
-    if len(parts) > 1 and (ROOT / "spcoa_jax" / parts[1]).is_dir():
+    if len(parts) > 1 and parts[1] != "__init__" and (
+            (ROOT / "spcoa_jax" / parts[1]).is_dir()
+            or (ROOT / "spcoa_jax" / f"{parts[1]}.py").is_file()):
         return f"spcoa_jax.{parts[1]}"
     return "spcoa_jax"
 
@@ -53,10 +56,8 @@ def _graph() -> dict[str, set[str]]:
 
 def test_only_cli_imports_cli():
     offenders = {src for src, dsts in _graph().items() if "spcoa_jax.cli" in dsts}
-    assert offenders <= {"spcoa_jax"}, f"modules outside spcoa_jax/cli/ import it: {offenders}"
-    top = [p.name for p in (ROOT / "spcoa_jax").glob("*.py")
-           if "spcoa_jax.cli" in {_part(m) for m in _imports(p)}]
-    assert top == ["__main__.py"], f"top-level modules that import spcoa_jax.cli: {top}"
+    # ``python -m spcoa_jax`` is the command itself
+    assert offenders == {"spcoa_jax.__main__"}, f"outside spcoa_jax/cli/, {offenders} import it"
 
 
 def test_no_two_parts_import_each_other():

@@ -8,12 +8,15 @@ import json
 
 from spcoa_jax.localize.calibrate import (calibrate, dataset_calibration_data,
                                           world_calibration_data)
+from spcoa_jax.world.spcodataset import UNITS, load_spcodataset, position_report
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--world", choices=["room", "floor"], help="a built-in world trial (exact poses)")
     source.add_argument("--data", help="a SpCoDataset folder with stream_data/ (e.g. SIGVerseV2)")
+    parser.add_argument("--units", choices=UNITS,
+                        help="with --data: unit of the positions (default: the layout's)")
     parser.add_argument("--seed", type=int, default=0, help="trial of the built-in world (default 0)")
     parser.add_argument("--steps", type=int, default=500, help="Adam steps per fit (default 500)")
     parser.add_argument("--scans", type=int, default=1000,
@@ -34,9 +37,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    data = (world_calibration_data(args.world, args.seed) if args.world else
-            dataset_calibration_data(args.data, track=args.track))
+    positions = {}
+    if args.world:
+        data = world_calibration_data(args.world, args.seed)
+    else:
+        dataset = load_spcodataset(args.data, units=args.units)
+        positions = position_report(dataset)
+        data = dataset_calibration_data(args.data, track=args.track, data=dataset)
     fitted = calibrate(data, steps=args.steps, scans=args.scans, fov_deg=args.fov_deg,
                        short=args.short, range_bias=args.range_bias)
-    print(json.dumps({"source": args.world or str(args.data), **fitted}))
+    print(json.dumps({"source": args.world or str(args.data), **positions, **fitted}))
     return 0

@@ -114,9 +114,9 @@ def main(args: argparse.Namespace) -> int:
     else:  # one recorded stream: the trials differ only in their keys
         data = load_spcodataset(args.data, units=args.units)
         positions = position_report(data)
-        problems = [data_problem(data, short_readings=args.short_readings,
+        problems = [data_problem(args.data, short_readings=args.short_readings,
                                  distance_filter=args.distance_filter,
-                                 tracking=not args.global_start)] * args.seeds
+                                 tracking=not args.global_start, data=data)] * args.seeds
     knobs = dict(scan_weight=args.scan_weight, noise_scale=args.noise_scale,
                  min_explained=args.min_explained)
     batch = stack([tuned(p, **knobs) for p in problems])

@@ -49,7 +49,7 @@ def _spoken(args):
         spoken = taught(data.sentences, data.place_names, args.data)
         return (lambda seed: spoken), position_report(data)
     corpus = read_lattice_folder(args.lattices, fmt=args.lattice_format, encoding=args.encoding)
-    spoken = recognized(corpus.lattices, args.reference)
+    spoken = recognized(corpus.lattices, args.reference, args.encoding)
     return (lambda seed: spoken), corpus_report(corpus)
 
 

@@ -1,6 +1,9 @@
 """Spatial concepts (paper §III-A/C/D): Θ, the blocked Gibbs sweep over many chains, the DPM
 baseline, and p(O_t | x_t, Θ) for concept-aided localization."""
 
+# Imported at once, not on first use (spcoa_jax._exports): ``fit`` names a function and a
+# submodule, and a lazy lookup would find the submodule the import system bound here.
+
 from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, concepts_used, fit, selected_state
 from spcoa_jax.concepts.gibbs import GibbsState, init_state, run_chain, sweep

@@ -9,9 +9,10 @@ devices and hosts (its docstring says how to launch several hosts).
     summary = run_experiment(load_config("configs/room.toml", ["gibbs.chains=8"]), "out/room")
 """
 
-from spcoa_jax.experiments.config import Config, load_config
-from spcoa_jax.experiments.runner import run_experiment
-from spcoa_jax.experiments.teaching import Teaching, dataset_teaching, world_teaching
+from spcoa_jax._exports import exports
 
-__all__ = ["Config", "Teaching", "dataset_teaching", "load_config", "run_experiment",
-           "world_teaching"]
+__all__, __getattr__, __dir__ = exports(__name__, {
+    "spcoa_jax.experiments.config": ["Config", "load_config"],
+    "spcoa_jax.experiments.runner": ["run_experiment"],
+    "spcoa_jax.experiments.teaching": ["Teaching", "dataset_teaching", "world_teaching"],
+})

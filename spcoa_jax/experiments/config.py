@@ -54,8 +54,8 @@ class Dataset:
 
 @dataclass(frozen=True)
 class Teaching:
-    positions: str = "smoother"  # x_{T_o}: "smoother" (MCL + fixed lag), "dataset" (the file's
-                                 # Data_position_X_To), "true" (x* at the teaching steps)
+    positions: str = "smoother"  # x_{T_o}: "smoother" (MCL + fixed lag), "dataset" (the
+                                 # dataset's positions file), "true" (x* at the teaching steps)
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,8 @@ class DatasetSource:
 
     def __init__(self, folder: Path, tracking: bool = False, units: str = ""):
         self.data = load_spcodataset(folder, units=units or None)
-        self.problem = data_problem(self.data, tracking=tracking)  # the test run's setting
+        # the test run's setting
+        self.problem = data_problem(folder, tracking=tracking, data=self.data)
         self.folder = folder
 
     def trial(self) -> TrialInput:

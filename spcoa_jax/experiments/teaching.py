@@ -9,8 +9,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from kernels.contingency import ari
 from spcoa_jax.concepts.likelihood import best_word
+from spcoa_jax.metrics import ari
 from spcoa_jax.speech.par import name_par
 from spcoa_jax.speech.syllables import romaji_to_syllables
 from spcoa_jax.world.scenario import Trial
@@ -52,8 +52,7 @@ def world_teaching(trial: Trial) -> Teaching:
 
 def ari_against(assignment, truth, n: int) -> float:
     """ARI of an assignment into ``n`` clusters (C_t: L, i_t: K) against the true one."""
-    truth = jnp.asarray(truth)
-    return float(ari(assignment, truth, n, int(truth.max()) + 1))
+    return float(ari(assignment, truth, n))
 
 
 def place_name_par(theta, teaching: Teaching, word_syllables) -> list[float]:

@@ -57,7 +57,7 @@ from spcoa_jax.localize.problem import field_params
 from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.world.scenario import make_trial
 from spcoa_jax.world.sigverse import MIN_TRANS
-from spcoa_jax.world.spcodataset import load_spcodataset
+from spcoa_jax.world.spcodataset import SpCoData, load_spcodataset
 from spcoa_jax.world.stream import Stream
 
 SUPERSAMPLE = 2
@@ -388,11 +388,12 @@ def world_calibration_data(world: str, seed: int = 0) -> CalibrationData:
                            None, 1e-4)
 
 
-def dataset_calibration_data(path, track: bool = False) -> CalibrationData:
-    """A SpCoDataset stream (SIGVerseV2's), from the preset's field parameters: poses exact at
-    the teaching steps, or with ``track`` the interpolated track at every step (biased, see the
-    module docstring)."""
-    data = load_spcodataset(path)
+def dataset_calibration_data(path, track: bool = False,
+                             data: SpCoData | None = None) -> CalibrationData:
+    """The stream of the SpCoDataset folder ``path`` (SIGVerseV2's; ``data``: the folder already
+    loaded), from the preset's field parameters: poses exact at the teaching steps, or with
+    ``track`` the interpolated track at every step (biased, see the module docstring)."""
+    data = load_spcodataset(path) if data is None else data
     if data.stream is None or data.teach_steps is None:
         raise SpcoaError("expected stream_data/ and teaching steps to calibrate on", path=path)
     known = None if track else np.unique(np.asarray(data.teach_steps))

@@ -79,20 +79,19 @@ def world_test_problem(world: str, seed: int, trial: int,
     return trial_problem(make_test_trial(world, seed, trial), beam_stride)
 
 
-def data_problem(data: SpCoData | str | Path, short_readings: bool = False,
-                 distance_filter: bool = False, tracking: bool = False) -> Problem:
-    """The stream of a SpCoDataset (a loaded one, or its folder; SIGVerseV2's: true poses exact
-    at teaching steps),
+def data_problem(path: str | Path, short_readings: bool = False,
+                 distance_filter: bool = False, tracking: bool = False,
+                 data: SpCoData | None = None) -> Problem:
+    """The stream of the SpCoDataset folder ``path`` (``data``: the folder already loaded;
+    SIGVerseV2's: true poses exact at teaching steps),
     with the preset's sensor model (:data:`~spcoa_jax.localize.presets.SIGVERSE_V2`): the
     likelihood field with beam skipping, or with ``short_readings`` the likelihood field with
     short readings and no skipping, or with ``distance_filter`` those behind the distance
     filter; its scans tempered and its α scaled as the preset says for global runs, or with
     ``tracking`` for runs from the known start pose."""
-    folder = None if isinstance(data, SpCoData) else data
-    if folder is not None:
-        data = load_spcodataset(folder)
+    data = load_spcodataset(path) if data is None else data
     if data.stream is None or data.grid is None:
-        raise SpcoaError("the dataset has no stream_data/ and map to localize on", path=folder)
+        raise SpcoaError("the dataset has no stream_data/ and map to localize on", path=path)
     names = [data.place_names[label][0] for label in np.asarray(data.labels)]
     spoken = tuple(held_out_sentence(syllables_to_kana(romaji_to_syllables(n))) for n in names)
     preset = SIGVERSE_V2

@@ -2,6 +2,9 @@
 HTK SLF, the authors' lattice folders), unsupervised word discovery (``lattice``, ``nbest1``,
 ``bos``) and PAR. Word discovery runs on the host in NumPy (docs/api.md says why)."""
 
+# Imported at once, not on first use (spcoa_jax._exports): ``segment`` names a function and a
+# submodule, and a lazy lookup would find the submodule the import system bound here.
+
 from spcoa_jax.speech.corpus import Corpus, heard_corpus, transcript_corpus
 from spcoa_jax.speech.lattice_folder import read_lattice_folder
 from spcoa_jax.speech.par import name_par, par_batch

@@ -15,7 +15,8 @@ from spcoa_jax.speech.par import par_batch
 from spcoa_jax.speech.recognizer import channel, recognize
 from spcoa_jax.speech.segment import segment
 from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words, syllables_to_romaji
-from spcoa_jax.speech.textio import read_lines, write_text_atomic
+from spcoa_jax.speech.textio import write_text_atomic
+from spcoa_jax.world.tables import numbered_lines
 
 NAME_FOUND = 0.8
 """A name counts as discovered when some word is within this PAR of it."""
@@ -42,13 +43,13 @@ def taught(sentences, name_groups, where=None) -> Spoken:
                   place_names(name_groups, where), None)
 
 
-def recognized(lattices, reference: Path | None = None) -> Spoken:
+def recognized(lattices, reference: Path | None = None, encoding: str | None = None) -> Spoken:
     """Lattices of real recognition, scored against ``reference`` (one transcript a line,
-    words spaced) when given."""
+    words spaced; blank lines skipped) when given."""
     if reference is None:
         return Spoken(None, None, lattices)
     words = [sentence_to_words(l, path=reference, line=n)
-             for n, l in enumerate(read_lines(reference), 1)]
+             for n, l in numbered_lines(Path(reference), encoding)]
     if len(words) != len(lattices):
         raise SpcoaError(f"{len(words)} transcripts for {len(lattices)} lattices", path=reference)
     return Spoken(words, None, lattices)

@@ -28,7 +28,7 @@ SYMBOLS_MAGIC = 2125658996
 ARC_TYPES = ("standard", "log")
 """Arc types read: both hold float32 weights."""
 VERSION = 2
-HAS_ISYMBOLS, HAS_OSYMBOLS = 1, 2
+HAS_ISYMBOLS, HAS_OSYMBOLS, IS_ALIGNED = 1, 2, 4  # the header's flags
 _ARC = np.dtype([("ilabel", "<i4"), ("olabel", "<i4"), ("weight", "<f4"), ("nextstate", "<i4")])
 _EXPANDED_MUTABLE = 3
 """The property bits written: expanded, mutable (what a VectorFst always is)."""
@@ -122,6 +122,9 @@ def read_fst_file(path) -> BinaryFst:
         raise SpcoaError(f"cannot read the OpenFST binary ({err.strerror})", path=path) from None
     c = _Cursor(data, path)
     h = _header(c)
+    if h.flags & IS_ALIGNED:
+        raise SpcoaError("an aligned OpenFST binary (written with --fst_align): expected an "
+                         "unaligned one, as fstcompile writes by default", path=path)
     isymbols = _symbol_table(c) if h.flags & HAS_ISYMBOLS else None
     if h.flags & HAS_OSYMBOLS:
         _symbol_table(c)

@@ -1,30 +1,16 @@
-"""Reading recognizer text files whose encoding (UTF-8 or Shift-JIS) may not be stated."""
+"""Reading and writing recognizer text files whose encoding (UTF-8 or Shift-JIS) may not be
+stated (decoding is :func:`spcoa_jax.world.tables.read_text`'s)."""
 
 from __future__ import annotations
 
 import os
 
-from spcoa_jax.errors import SpcoaError
-
-ENCODINGS = ("utf-8-sig", "cp932")
-"""Tried in order when no encoding is given; cp932 is Windows Shift-JIS, as Julius writes it."""
+from spcoa_jax.world.tables import read_text
 
 
 def read_lines(path, encoding: str | None = None) -> list[str]:
-    """The file's lines, decoded with ``encoding`` or the first of ``ENCODINGS`` that fits."""
-    data = open(path, "rb").read()
-    for enc in ([encoding] if encoding else ENCODINGS):
-        try:
-            return data.decode(enc).splitlines()
-        except UnicodeDecodeError as err:
-            failure = (enc, err)
-        except LookupError:
-            raise SpcoaError(f"unknown text encoding {encoding!r}", path=path) from None
-    enc, err = failure
-    line = data[:err.start].count(b"\n") + 1
-    tried = encoding or " or ".join(ENCODINGS)
-    raise SpcoaError(f"text is not valid {tried} (byte {err.start} does not decode as {enc})",
-                     path=path, line=line)
+    """The file's lines, decoded with ``encoding`` or else UTF-8 or Shift-JIS."""
+    return read_text(path, encoding).splitlines()
 
 
 def write_text_atomic(path, text: str, encoding: str = "utf-8") -> None:

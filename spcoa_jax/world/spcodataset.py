@@ -114,10 +114,13 @@ def check_units(units: str) -> str:
 
 
 def layout_units(folder: Path, positions: Positions) -> str:
-    """The unit of a folder's layout: cm for SIGVerse's (a CSV map or a stream beside
-    positions without a heading), m for every other (CC4F's x y sin cos, albertB's x y)."""
-    sigverse_files = ((folder / sigverse.CSV_MAP).is_file()
-                      or (folder / sigverse.STREAM_DIR).is_dir())
+    """The unit of a folder's layout: cm for SIGVerse's (positions with a step column, or any
+    file only it has: the CSV map, the stream, the true positions, the place codes), m for
+    every other (CC4F's x y sin cos, albertB's x y)."""
+    sigverse_files = (positions.steps is not None
+                      or (folder / sigverse.CSV_MAP).is_file()
+                      or (folder / sigverse.STREAM_DIR).is_dir()
+                      or (folder / POSITIONS_TRUE).is_file() or (folder / CODES).is_file())
     return "cm" if sigverse_files and not positions.heading else "m"
 
 
@@ -365,7 +368,8 @@ def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLi
       sentences: one utterance a line, words separated by spaces (alternatives by commas).
       labels: the concept label of each utterance (one a line, or comma-separated); without
         them there is nothing to score against.
-      names: the place names per label, place block or label (see :func:`assign_names`).
+      names: the place names, a line per label or per equal block of utterances (see
+        :func:`assign_names`).
       units: the unit of the positions, "m" or "cm".
       encoding: text encoding of every file; default UTF-8, falling back to Shift-JIS.
     Returns:

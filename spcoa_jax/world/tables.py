@@ -10,11 +10,13 @@ import numpy as np
 from spcoa_jax.errors import SpcoaError
 
 ENCODINGS = ("utf-8-sig", "cp932")
-"""Tried in order when no encoding is given; cp932 is Windows Shift-JIS."""
+"""Tried in order when no encoding is given; cp932 is Windows Shift-JIS, as Julius writes it."""
 
 
 def read_text(path: Path, encoding: str | None = None) -> str:
-    """A text file's contents: ``encoding`` if given, else the first of ``ENCODINGS`` that fits."""
+    """A text file's contents: ``encoding`` if given, else the first of ``ENCODINGS`` that fits;
+    text that fits none is an error naming the line of the first byte that did not decode."""
+    path = Path(path)
     if not path.is_file():
         raise SpcoaError("required file is missing", path=path)
     data = path.read_bytes()
@@ -22,11 +24,13 @@ def read_text(path: Path, encoding: str | None = None) -> str:
         try:
             return data.decode(enc)
         except UnicodeDecodeError as err:
-            failure = err
+            failure = (enc, err)
         except LookupError:
             raise SpcoaError(f"unknown text encoding {encoding!r}", path=path) from None
-    raise SpcoaError(f"not decodable as {encoding or 'UTF-8 or Shift-JIS (cp932)'}: {failure}",
-                     path=path)
+    enc, err = failure
+    tried = encoding or " or ".join(ENCODINGS)
+    raise SpcoaError(f"text is not valid {tried} (byte {err.start} does not decode as {enc})",
+                     path=path, line=data[:err.start].count(b"\n") + 1)
 
 
 def numbered_lines(path: Path, encoding: str | None = None) -> list[tuple[int, str]]:
