@@ -14,6 +14,7 @@ import json
 import jax
 
 from spcoa_jax.concepts.bench import gibbs_throughput
+from spcoa_jax.concepts.fit import WORD_MODES
 from spcoa_jax.concepts.gibbs import SAMPLERS
 from spcoa_jax.localize.bench import mcl_throughput
 from spcoa_jax.speech.bench import segment_throughput
@@ -48,6 +49,10 @@ def _gibbs_options(p: argparse.ArgumentParser) -> None:
                    help="include eq. 21's position draw in every sweep")
     p.add_argument("--sampler", default="blocked", choices=SAMPLERS,
                    help="how C_t is drawn (see spcoa_jax/concepts/gibbs.py)")
+    p.add_argument("--words", default="all", choices=WORD_MODES,
+                   help="word model; 'switch' (the engine's default) needs --sampler collapsed")
+    p.add_argument("--hyper-prior", action="store_true",
+                   help="draw β0 and V0 from their hyper-priors every sweep")
 
 
 BENCHMARKS = {

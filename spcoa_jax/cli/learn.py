@@ -13,8 +13,9 @@ from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES
 from spcoa_jax.concepts.gibbs import SAMPLERS
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.store import save_theta
+from spcoa_jax.experiments.baselines import BASELINES, kmeans_report
 from spcoa_jax.experiments.config import MODELS
-from spcoa_jax.experiments.learning import learn_seeds, top_words
+from spcoa_jax.experiments.learning import DIAGNOSTICS, learn_seeds, model_spec, top_words
 from spcoa_jax.experiments.results import mean_std
 from spcoa_jax.experiments.teaching import dataset_teaching, world_teaching
 from spcoa_jax.speech.corpus import TRANSCRIPTS
@@ -44,12 +45,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--anneal", type=int, default=0, help="sweeps of word-likelihood annealing")
     parser.add_argument("--select", default="joint", choices=SELECTIONS)
-    parser.add_argument("--sampler", default="blocked", choices=SAMPLERS,
-                        help="C_t blocked given W, φ, π (the paper) or collapsed over them")
-    parser.add_argument("--word-selection", default="mi", choices=WORD_MODES,
-                        help="'mi': weight words by mutual information with place (SpCoA only)")
+    parser.add_argument("--sampler", default="collapsed", choices=SAMPLERS,
+                        help="C_t collapsed over W, φ, π, or blocked given them (the paper)")
+    parser.add_argument("--word-model", "--word-selection", dest="word_selection",
+                        default="switch", choices=WORD_MODES,
+                        help="'switch': each token a concept or a background word; 'mi': words "
+                             "weighted by mutual information with place; 'all': the paper's")
+    parser.add_argument("--hyper-prior", action=argparse.BooleanOptionalAction, default=True,
+                        help="draw β0 and V0 from their hyper-priors (default on)")
     parser.add_argument("--top", type=int, default=3, help="top words reported per concept")
     parser.add_argument("--out", help="folder for the first seed's selected Θ")
+    parser.add_argument("--baseline", choices=BASELINES,
+                        help="also report k-means on the positions alone (needs labels)")
     parser.add_argument("--json", action="store_true", help="print one JSON line")
 
 
@@ -66,21 +73,27 @@ def _teaching(args):
 
 def main(args: argparse.Namespace) -> int:
     teaching_of, report = _teaching(args)
-    hyper = Hyper()
-    scores, first = learn_seeds(teaching_of, args.seeds, hyper, speech=args.words,
-                                segment_iterations=args.segment_iterations, model=args.model,
-                                chains=args.chains, iterations=args.iterations,
-                                anneal=args.anneal, select=args.select,
-                                words=args.word_selection, sampler=args.sampler)
+    baseline = kmeans_report(teaching_of, args.seeds) if args.baseline == "kmeans" else None
+    spec = model_spec(args.model, Hyper(), words=args.word_selection, sampler=args.sampler,
+                      hyper_prior=args.hyper_prior)
+    hyper = spec.hyper
+    scores, first = learn_seeds(teaching_of, args.seeds, spec, speech=args.words,
+                                segment_iterations=args.segment_iterations, chains=args.chains,
+                                iterations=args.iterations, anneal=args.anneal,
+                                select=args.select)
     result = {"model": args.model, "words": args.words, "chains": args.chains,
               "seeds": args.seeds, "iterations": args.iterations,
               "data": args.data or args.positions or f"world:{args.world}", **report,
-              "word_selection": args.word_selection if args.model == "spcoa" else "all",
+              "word_selection": spec.words, "sampler": spec.sampler,
+              "hyper_prior": [k for k, v in spec.prior._asdict().items() if v is not None],
               **{k: mean_std(scores[k]) for k in ("ARI_C", "ARI_i") if scores[k]},
               "concepts_used": mean_std(scores["concepts_used"]),
+              **{k: mean_std(scores[k]) for k in DIAGNOSTICS},
               "top_words": top_words(first, hyper.L, args.top)}
     if scores["PAR_name"]:
         result["PAR_name"] = mean_std(scores["PAR_name"])
+    if baseline is not None:
+        result["kmeans"] = baseline
     if args.out:
         save_theta(args.out, first.state.theta, first.corpus.vocab, hyper,
                    {"word_weights": np.asarray(first.fit.word_weights).tolist(),

@@ -8,11 +8,12 @@ from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, concepts_used, fit, selected_state
 from spcoa_jax.concepts.gibbs import GibbsState, init_state, run_chain, sweep
 from spcoa_jax.concepts.hyper import Hyper, Theta, log_joint_collapsed, sample_prior
-from spcoa_jax.concepts.likelihood import best_word, log_likelihood, log_p_O_given_x
+from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
+from spcoa_jax.concepts.likelihood import best_word, log_likelihood, log_p_O_given_x, token_log_W
 from spcoa_jax.concepts.store import load_theta, save_theta
 from spcoa_jax.concepts.words import mi_word_weights
 
-__all__ = ["FitResult", "GibbsState", "Hyper", "Theta", "best_word", "concepts_used", "fit",
+__all__ = ["FIXED", "FitResult", "GibbsState", "Hyper", "HyperPrior", "Theta", "best_word", "concepts_used", "fit",
            "fit_dpm", "init_state", "load_theta", "log_joint_collapsed", "log_likelihood",
            "log_p_O_given_x", "mi_word_weights", "run_chain", "sample_prior", "save_theta",
-           "selected_state", "sweep"]
+           "selected_state", "sweep", "token_log_W"]

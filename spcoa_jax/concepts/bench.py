@@ -10,6 +10,8 @@ import jax.numpy as jnp
 from spcoa_jax.concepts.fit import _fit_chains, chain_keys
 from spcoa_jax.concepts.gibbs import X_SD
 from spcoa_jax.concepts.hyper import Hyper
+from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
+from spcoa_jax.errors import SpcoaError
 
 
 def synthetic(key, N: int, V: int, places: int = 8, words_per_utterance: int = 5):
@@ -26,18 +28,27 @@ def synthetic(key, N: int, V: int, places: int = 8, words_per_utterance: int = 5
 
 def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, V: int = 200,
                      iterations: int = 20, repeats: int = 2, resample_x: bool = False,
-                     sampler: str = "blocked") -> dict:
+                     sampler: str = "blocked", words: str = "all",
+                     hyper_prior: bool = False) -> dict:
     """Chain-iterations per second of ``chains`` chains of ``iterations`` sweeps (best of
     ``repeats``) on :func:`synthetic` data of N utterances over V words, with L concepts and K
     position distributions; ``resample_x`` adds eq. 21's position draw to every sweep;
-    ``sampler`` is how C_t is drawn (:data:`~spcoa_jax.concepts.gibbs.SAMPLERS`)."""
+    ``sampler`` is how C_t is drawn (:data:`~spcoa_jax.concepts.gibbs.SAMPLERS`), ``words``
+    the word model (``"switch"``: :mod:`~spcoa_jax.concepts.switch`), ``hyper_prior`` adds the
+    draws of β0 and V0 (:mod:`~spcoa_jax.concepts.hyperprior`)."""
+    if words == "mi":
+        raise SpcoaError("the benchmark runs one fit: words 'all' or 'switch'", key="words")
+    if words == "switch" and sampler != "collapsed":
+        raise SpcoaError("words 'switch' needs sampler 'collapsed'", key="sampler")
     hyper = Hyper(L=L, K=K)
     x, O = synthetic(jax.random.key(0), N, V)
     keys = chain_keys(jax.random.key(1), chains)
 
     def run_once():
         jax.block_until_ready(_fit_chains(keys, x, O, None, hyper, iterations, 0,
-                                          resample_x, X_SD, sampler))
+                                          resample_x, X_SD, sampler,
+                                          HyperPrior() if hyper_prior else FIXED,
+                                          words == "switch"))
 
     t0 = time.perf_counter()
     run_once()
@@ -49,5 +60,6 @@ def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, 
         best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
     return {"chain_iterations_per_s": chains * iterations / best,
             "seconds": best, "cpu_seconds": cpu, "compile_and_first_run_s": compile_s,
-            "resample_x": resample_x, "sampler": sampler, "chains": chains,
+            "resample_x": resample_x, "sampler": sampler, "words": words,
+            "hyper_prior": hyper_prior, "chains": chains,
             "iterations": iterations, "N": N, "L": L, "K": K, "V": V}

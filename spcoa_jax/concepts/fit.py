@@ -8,15 +8,18 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.gibbs import SAMPLERS, X_SD, GibbsState, run_chain, words_bucket
-from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
+from spcoa_jax.concepts.gibbs import (SAMPLERS, X_SD, Chain, GibbsState, run_chain,
+                                      sparse_words, words_bucket)
+from spcoa_jax.concepts.hyper import Hyper
+from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior, log_joint_marginal
 from spcoa_jax.concepts.likelihood import log_likelihood
+from spcoa_jax.concepts.switch import concept_words, log_switch_evidence, max_repeat
 from spcoa_jax.concepts.words import mi_word_weights
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.rows import run_rows
 
 SELECTIONS = ("joint", "likelihood", "mi")
-WORD_MODES = ("all", "mi")
+WORD_MODES = ("all", "mi", "switch")
 
 
 class FitResult(NamedTuple):
@@ -59,23 +62,39 @@ def vocabulary_bucket(V: int) -> int:
 
 
 def _chain(key, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
-           resample_x: bool, x_sd: float, sampler: str, words_per_utterance: int):
+           resample_x: bool, x_sd: float, chain: Chain):
     """One chain's final state and its three selection scores."""
-    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, sampler,
-                  words_per_utterance)
-    lj = log_joint_collapsed(s.x, O, s.C, s.i, hyper, word_mask)
+    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, chain)
+    if chain.repeat:  # the concept words' counts, and what the background and switches add
+        concept = concept_words(sparse_words(O, chain.words_per_utterance).index, s.s, O.shape[1])
+        lj = (log_joint_marginal(s.x, concept, s.C, s.i, hyper, chain.prior, word_mask,
+                                 chain.max_count)
+              + log_switch_evidence(O, concept, hyper, word_mask))
+    else:
+        lj = log_joint_marginal(s.x, O, s.C, s.i, hyper, chain.prior, word_mask,
+                                chain.max_count)
     if resample_x:
         lj = lj + log_position_prior(s.x, x, x_sd)
     return s, lj, log_likelihood(s.theta, s.x, O), word_concept_mutual_information(O, s.C, hyper.L)
 
 
 def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: int,
-                resample_x: bool, x_sd: float, sampler: str):
+                resample_x: bool, x_sd: float, sampler: str, prior: HyperPrior = FIXED,
+                switch: bool = False):
     """:func:`_chain` for every key, spread over the devices."""
+    chain = Chain(sampler, words_bucket(O) if sampler == "collapsed" else 0, prior,
+                  max_repeat(O) if switch else 0,
+                  count_bucket(O) if prior != FIXED else 0)
     return run_rows(_chain, keys, chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
                     hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
-                    x_sd=x_sd, sampler=sampler,
-                    words_per_utterance=words_bucket(O) if sampler == "collapsed" else 0)
+                    x_sd=x_sd, chain=chain)
+
+
+def count_bucket(O) -> int:
+    """A bound on every count the hyper-priors' histograms see (data per cell, tokens per
+    cell): max(N, tokens) rounded up to a power of two, so similar corpora share a compile."""
+    most = max(int(O.shape[0]), int(jnp.sum(O)))
+    return 1 << max(most - 1, 0).bit_length()
 
 
 def chain_keys(key, chains: int):
@@ -85,11 +104,16 @@ def chain_keys(key, chains: int):
 
 def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
         anneal: int = 0, select: str = "joint", words: str = "all", resample_x: bool = False,
-        x_sd: float = X_SD, sampler: str = "blocked") -> FitResult:
+        x_sd: float = X_SD, sampler: str = "blocked", prior: HyperPrior = FIXED) -> FitResult:
     """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
     of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
     mutual information. ``sampler`` draws C_t ``"collapsed"`` (W, φ, π integrated out) or
     ``"blocked"`` (eq. 13 as in the paper); see :mod:`~spcoa_jax.concepts.gibbs`.
+
+    ``words="switch"`` is the background-switch word model (:mod:`~spcoa_jax.concepts.switch`;
+    collapsed sampler, whole counts). ``prior`` puts hyper-priors on β0, V0, α, γ
+    (:mod:`~spcoa_jax.concepts.hyperprior`; the default, ``FIXED``, keeps ``hyper``'s values),
+    and the chains are then scored with them averaged over their grids.
 
     ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
     each word by its mutual information with the selected chain's position clusters
@@ -121,6 +145,7 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if x.ndim != 2 or O.ndim != 2 or x.shape[0] != O.shape[0] or x.shape[0] == 0:
         raise SpcoaError(f"expected x [N, D] and O [N, V] with the same N >= 1, got "
                          f"{x.shape} and {O.shape}", key="x/O")
+    _check_word_model(O, words, sampler, prior)
     V = O.shape[1]
     O = jnp.pad(O, ((0, 0), (0, vocabulary_bucket(V) - V)))
     in_vocabulary = jnp.arange(O.shape[1]) < V
@@ -128,13 +153,30 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if words == "mi":
         key, k_positions = jax.random.split(key)
         place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), in_vocabulary,
-                            hyper, iterations, anneal, resample_x, x_sd, sampler)
+                            hyper, iterations, anneal, resample_x, x_sd, sampler, prior)
         weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
     state, lj, ll, mi = _fit_chains(chain_keys(key, chains), x, O * weights, in_vocabulary, hyper,
-                                    iterations, anneal, resample_x, x_sd, sampler)
+                                    iterations, anneal, resample_x, x_sd, sampler, prior,
+                                    words == "switch")
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
-    state = state._replace(theta=state.theta._replace(log_W=state.theta.log_W[..., :V]))
+    theta = state.theta
+    theta = theta._replace(log_W=theta.log_W[..., :V],
+                           log_W0=None if theta.log_W0 is None else theta.log_W0[..., :V])
+    state = state._replace(theta=theta)
     return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights[:V])
+
+
+def _check_word_model(O, words: str, sampler: str, prior: HyperPrior) -> None:
+    whole = bool(jnp.all(O == jnp.round(O)))
+    if words == "switch" and sampler != "collapsed":
+        raise SpcoaError("the switch word model needs sampler 'collapsed' (its switches are "
+                         f"drawn with W integrated out), got {sampler!r}", key="sampler")
+    if words == "switch" and not whole:
+        raise SpcoaError("the switch word model counts whole tokens: expected integer word "
+                         "counts in O", key="words")
+    if prior.beta0 is not None and (words == "mi" or not whole):
+        raise SpcoaError("β0's hyper-prior needs whole word counts; the 'mi' word weighting "
+                         "makes them fractional (set its grid to None)", key="prior.beta0")
 
 
 def selected_state(result: FitResult) -> GibbsState:

@@ -14,6 +14,11 @@ C_t is drawn one of two ways (``sampler``):
   for an empty or small concept is a Dir(β0) draw over the whole vocabulary, so utterances
   rarely move into it. It costs a sequential pass over the data per sweep, so the library's
   default stays the paper's blocked step (history: docs/log.md).
+
+Two extensions ride on the collapsed sampler (:class:`Chain` selects them): the background-switch
+word model (:mod:`~spcoa_jax.concepts.switch`), whose switches are drawn in the same pass, and
+hyper-priors on β0, V0, α, γ (:mod:`~spcoa_jax.concepts.hyperprior`), drawn after the indices and
+before Θ. The commands' default model uses both (``experiments.learning.model_spec``).
 """
 
 from __future__ import annotations
@@ -27,6 +32,10 @@ from kernels.samplers import (categorical, gaussian_information, tiny_matmul, ti
                               uniforms)
 from kernels.special import lgamma_positive
 from spcoa_jax.concepts.hyper import Hyper, Theta, counts, sample_theta
+from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, HyperValues, hyper_at,
+                                           sample_hyper, values_of)
+from spcoa_jax.concepts.switch import (concept_words, init_switches, sample_background,
+                                       switch_concepts)
 
 SAMPLERS = ("blocked", "collapsed")
 X_SD = 0.1
@@ -41,6 +50,8 @@ class GibbsState(NamedTuple):
     theta: Theta
     x: jax.Array          # [N, D] positions x_t: the teaching positions, or eq. 21's last draw
     precision: jax.Array  # [K, D, D] upper-triangular M_k, Σ_k⁻¹ = M_k M_kᵀ, drawn with theta
+    s: jax.Array | None   # [N, J] concept tokens of O_t's j-th word (switch model; else None)
+    h: HyperValues        # the hyper-parameters the chain holds (drawn under a HyperPrior)
 
 
 def log_gaussian_precision(mu, M, x):
@@ -136,6 +147,25 @@ def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask, w
     return sample_theta(key, c._replace(n_lv=word_power * c.n_lv), hyper, word_mask, words)
 
 
+class Chain(NamedTuple):
+    """What a chain runs with besides the data (static): how C_t is drawn, the word model, the
+    hyper-priors. ``repeat`` > 0 selects the background-switch word model
+    (:mod:`~spcoa_jax.concepts.switch`; the collapsed sampler only), with that many tokens of
+    one word in one utterance at most; ``max_count`` bounds every count (the hyper-priors'
+    histograms)."""
+
+    sampler: str = "blocked"
+    words_per_utterance: int = 8
+    prior: HyperPrior = FIXED
+    repeat: int = 0
+    max_count: int = 0
+
+
+def _concept_table(O, words: SparseWords | None, s):
+    """The word counts the concepts' W_l are drawn from: O, or its concept tokens."""
+    return O if s is None else concept_words(words.index, s, O.shape[1])
+
+
 def resample_positions(key, x_hat, i, mu, M, x_sd: float):
     """x_t ~ N(x_t | x̂_t, x_sd² I) N(x_t | μ_{i_t}, Σ_{i_t}) (normalised): eq. 21 with the
     motion and sensor terms p(x_{t+1} | x_t, u) p(z_t | x_t) p(x_t | x_{t-1}, u) replaced by a
@@ -147,63 +177,94 @@ def resample_positions(key, x_hat, i, mu, M, x_sd: float):
     return gaussian_information(key, P_i + jnp.eye(D) / x_sd ** 2, h)
 
 
-def init_state(key, x, O, hyper: Hyper, word_mask=None) -> GibbsState:
-    """A random start: C_t, i_t uniform over L and K, then Θ drawn from its conditional
-    (``word_mask [V]``: the vocabulary, when O's columns are padded)."""
+def init_state(key, x, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
+               words: SparseWords | None = None) -> GibbsState:
+    """A random start: C_t, i_t uniform over L and K (and each switch a fair coin), then Θ drawn
+    from its conditional (``word_mask [V]``: the vocabulary, when O's columns are padded)."""
     k_C, k_i, k_theta = jax.random.split(key, 3)
     N = x.shape[0]
     C = jax.random.randint(k_C, (N,), 0, hyper.L, dtype=jnp.int32)
     i = jax.random.randint(k_i, (N,), 0, hyper.K, dtype=jnp.int32)
-    theta, M = _theta_given_indices(k_theta, x, O, C, i, hyper, 1.0, word_mask)
-    return GibbsState(C, i, theta, x, M)
+    if chain.repeat:
+        k_theta, k_s = jax.random.split(k_theta)
+        s = init_switches(k_s, words.count, chain.repeat)
+    else:
+        s = None
+    values = values_of(hyper)
+    theta, M = _theta_given_indices(k_theta, x, _concept_table(O, words, s), C, i,
+                                    hyper_at(hyper, values, chain.prior), 1.0, word_mask)
+    return GibbsState(C, i, theta, x, M, s, values)
 
 
 def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x: bool = False,
-          x_sd: float = X_SD, word_mask=None, words: SparseWords | None = None) -> GibbsState:
+          x_sd: float = X_SD, word_mask=None, words: SparseWords | None = None,
+          chain: Chain = Chain()) -> GibbsState:
     """One sweep in the paper's order; ``word_power`` < 1 tempers the words' likelihood
     (used only while annealing; 1 is the paper's sampler). With ``resample_x`` the positions
     are redrawn last (eq. 21, see :func:`resample_positions`) around the teaching positions x.
-    With ``words`` (O's sparse rows) C_t is drawn collapsed (:func:`collapsed_concepts`),
-    without, blocked (eq. 13)."""
+    With ``words`` (O's sparse rows) C_t is drawn collapsed (:func:`collapsed_concepts`, or
+    with the switches, :func:`~spcoa_jax.concepts.switch.switch_concepts`), without, blocked
+    (eq. 13). Under ``chain.prior`` the hyper-parameters are drawn given the new indices, just
+    before Θ (:func:`~spcoa_jax.concepts.hyperprior.sample_hyper`)."""
     k_i, k_C, k_theta, k_x = jax.random.split(key, 4)
-    theta = state.theta
+    h = hyper_at(hyper, state.h, chain.prior)
+    theta, s = state.theta, state.s
     # eq. 12: i_t ∝ N(x_t | μ_k, Σ_k) φ_{C_t, k}
     i = categorical(k_i, log_gaussian_precision(theta.mu, state.precision, state.x)
                     + theta.log_phi[state.C])
     if words is None:  # eq. 13: C_t ∝ Mult(O_t | W_l) φ_{l, i_t} π_l
         C = categorical(k_C, word_power * (O @ theta.log_W.T) + theta.log_phi[:, i].T
                         + theta.log_pi)
-        theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power, word_mask)
-    else:  # no step of the collapsed sweep reads W: it is drawn once, by run_chain
-        C = collapsed_concepts(k_C, state.C, i, O, words, hyper, word_power, word_mask)
-        theta, M = _theta_given_indices(k_theta, state.x, O, C, i, hyper, word_power, word_mask,
-                                        words=False)
+    elif chain.repeat:
+        V = O.shape[1] if word_mask is None else jnp.sum(word_mask)
+        C, s = switch_concepts(k_C, state.C, i, s, words.index, words.count, O.shape[1], V, h,
+                               chain.repeat, word_power)
+    else:
+        C = collapsed_concepts(k_C, state.C, i, O, words, h, word_power, word_mask)
+    values = state.h
+    if chain.prior != FIXED:
+        k_theta, k_h = jax.random.split(k_theta)
+        c = counts(state.x, _concept_table(O, words, s), C, i, hyper.L, hyper.K)
+        values = sample_hyper(k_h, c, h, values, chain.prior, word_mask, chain.max_count)
+        h = hyper_at(hyper, values, chain.prior)
+    # the collapsed sweep never reads W: it is drawn once, by run_chain
+    theta, M = _theta_given_indices(k_theta, state.x, _concept_table(O, words, s), C, i, h,
+                                    word_power, word_mask, words=words is None)
+    if words is not None:
         theta = theta._replace(log_W=state.theta.log_W)
     positions = (resample_positions(k_x, x, i, theta.mu, M, x_sd) if resample_x else state.x)
-    return GibbsState(C, i, theta, positions, M)
+    return GibbsState(C, i, theta, positions, M, s, values)
 
 
 def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
               resample_x: bool = False, x_sd: float = X_SD, word_mask=None,
-              sampler: str = "blocked", words_per_utterance: int = 8) -> GibbsState:
+              chain: Chain = Chain()) -> GibbsState:
     """A random start followed by ``iterations`` sweeps; the first ``anneal`` of them raise the
     words' likelihood to a power rising linearly to 1, so the early sweeps organise the
-    concepts around positions before the phrase words can lock them in. ``sampler`` is one of
-    :data:`SAMPLERS`; the collapsed one reads each O_t's ``words_per_utterance`` (J) largest
-    entries, so J must be at least the most distinct words of an utterance
+    concepts around positions before the phrase words can lock them in. ``chain`` says how
+    (:class:`Chain`); the collapsed sampler reads each O_t's ``words_per_utterance`` (J)
+    largest entries, so J must be at least the most distinct words of an utterance
     (:func:`words_bucket`)."""
     k_init, k_run = jax.random.split(key)
-    state = init_state(k_init, x, O, hyper, word_mask)
-    words = sparse_words(O, words_per_utterance) if sampler == "collapsed" else None
+    words = (sparse_words(O, chain.words_per_utterance) if chain.sampler == "collapsed"
+             else None)
+    state = init_state(k_init, x, O, hyper, word_mask, chain, words)
     power = jnp.minimum(1.0, (jnp.arange(iterations, dtype=jnp.float32) + 1.0) / max(anneal, 1))
 
     def _step(s, j):
         return sweep(jax.random.fold_in(k_run, j), s, x, O, hyper, power[j], resample_x,
-                     x_sd, word_mask, words), None
+                     x_sd, word_mask, words, chain), None
 
     state, _ = jax.lax.scan(_step, state, jnp.arange(iterations))
-    if sampler == "collapsed":  # its sweeps leave W as drawn at the start: draw it given C, i
-        theta, M = _theta_given_indices(jax.random.fold_in(k_run, iterations), state.x, O,
-                                        state.C, state.i, hyper, power[-1], word_mask)
+    if chain.sampler == "collapsed":  # its sweeps leave W as drawn at the start: draw it given C, i
+        k_W = jax.random.fold_in(k_run, iterations)
+        h = hyper_at(hyper, state.h, chain.prior)
+        concept = _concept_table(O, words, state.s)
+        theta, M = _theta_given_indices(k_W, state.x, concept, state.C, state.i, h, power[-1],
+                                        word_mask)
+        if chain.repeat:
+            log_W0, log_lambda = sample_background(jax.random.fold_in(k_W, 1), O, concept, h,
+                                                   True if word_mask is None else word_mask)
+            theta = theta._replace(log_W0=log_W0, log_lambda=log_lambda)
         state = state._replace(theta=theta, precision=M)
     return state

@@ -29,6 +29,9 @@ class Hyper(NamedTuple):
     kappa0: float = 0.001       # NIW prior strength of μ_k (eq. 8)
     V0: tuple = ((0.1, 0.0), (0.0, 0.1))  # NIW scale of Σ_k (eq. 7): the paper's 1000 cm² in m²
     nu0: float = 2.0            # NIW degrees of freedom of Σ_k (eq. 7)
+    beta_bg: float = 0.5        # background word model W_0 ~ Dir(β_bg) (concepts/switch.py)
+    lambda_a: float = 1.0       # λ ~ Beta(a, b): the share of concept words among the tokens
+    lambda_b: float = 1.0
 
 
 ABSENT_LOG_W = -1e30
@@ -44,6 +47,8 @@ class Theta(NamedTuple):
     Sigma: jax.Array    # [K, D, D] Σ_k, covariance of position distribution k (eq. 7)
     log_phi: jax.Array  # [L, K] log φ_l, mixture of position distributions of concept l (eq. 5)
     log_pi: jax.Array   # [L] log π, concept proportions (eq. 1)
+    log_W0: jax.Array | None = None      # [V] background words (switch model), else None
+    log_lambda: jax.Array | None = None  # [] log λ, the share of concept words (switch model)
 
 
 class Counts(NamedTuple):
@@ -98,7 +103,7 @@ def _log_dirichlet_multinomial(n, a, mask=None):
     return (gammaln(a.sum(-1)) - gammaln(a.sum(-1) + n.sum(-1)) + jnp.sum(terms, axis=-1))
 
 
-def _log_niw_evidence(c: Counts, hyper: Hyper):
+def log_niw_evidence(c: Counts, hyper: Hyper):
     """Σ_k log p(x_k | h) with (μ_k, Σ_k) integrated out; empty distributions contribute 0."""
     D = c.sx_k.shape[-1]
     _, kappa_n, V_n, nu_n = niw_posterior(c, hyper)
@@ -112,6 +117,15 @@ def _log_niw_evidence(c: Counts, hyper: Hyper):
     return jnp.sum(per_k)
 
 
+def factor_terms(c: Counts, hyper: Hyper, word_mask=None) -> dict:
+    """The collapsed joint's factors, by the hyper-parameter each depends on: γ (π's
+    Dirichlet–multinomial), α (the φ_l's), β0 (the W_l's), V0 (the positions' NIW evidence)."""
+    return {"gamma": _log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L),
+            "alpha": jnp.sum(_log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K)),
+            "beta0": jnp.sum(_log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask)),
+            "V0": log_niw_evidence(c, hyper)}
+
+
 def log_joint_collapsed(x, O, C, i, hyper: Hyper, word_mask=None):
     """log p(x, O, C, i | h) with Θ integrated out: the score of a chain's state.
 
@@ -123,7 +137,7 @@ def log_joint_collapsed(x, O, C, i, hyper: Hyper, word_mask=None):
     return (_log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L)
             + jnp.sum(_log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K))
             + jnp.sum(_log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask))
-            + _log_niw_evidence(c, hyper))
+            + log_niw_evidence(c, hyper))
 
 
 def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = True):

@@ -12,6 +12,15 @@ from jax.scipy.special import logsumexp
 from spcoa_jax.concepts.hyper import Theta
 
 
+def token_log_W(theta: Theta):
+    """[L, V] log p(w | C = l, Θ) of a heard token: W_l, or under the switch model
+    (:mod:`~spcoa_jax.concepts.switch`) λ W_l + (1 − λ) W_0."""
+    if theta.log_W0 is None:
+        return theta.log_W
+    return jnp.logaddexp(theta.log_lambda + theta.log_W,
+                         jnp.log1p(-jnp.exp(theta.log_lambda)) + theta.log_W0)
+
+
 def log_gaussian(theta: Theta, xy):
     """[M, K] log N(x_m | μ_k, Σ_k) for positions xy [M, D]."""
     D = xy.shape[-1]
@@ -59,13 +68,14 @@ def log_p_O_given_x(theta: Theta, O_t, xy, conditional=False, epsilon=0.0):
 def log_p_O(theta: Theta, O_t):
     """[] log p(O_t | Θ) = log Σ_l π_l p(O_t | W_l): eq. 23 integrated over x, what the words
     say with no position (multinomial coefficient omitted, as there)."""
-    return logsumexp(theta.log_pi + theta.log_W @ O_t)
+    return logsumexp(theta.log_pi + token_log_W(theta) @ O_t)
 
 
 def log_index_weights(theta: Theta, O_t):
     """[K] log Σ_l π_l p(O_t | W_l) φ_lk: eq. 23's weight of position distribution k, so that
     p(O_t, x | Θ) = Σ_k (this)_k N(x | μ_k, Σ_k) (multinomial coefficient omitted)."""
-    per_concept = theta.log_phi + theta.log_pi[:, None] + (theta.log_W @ O_t)[:, None]  # [L, K]
+    per_concept = (theta.log_phi + theta.log_pi[:, None]
+                   + (token_log_W(theta) @ O_t)[:, None])                          # [L, K]
     return logsumexp(per_concept, axis=0)
 
 
@@ -93,7 +103,8 @@ def log_concept_posterior(theta: Theta, xy):
 
 
 def log_word_given_x(theta: Theta, xy):
-    """[M, V] log p(w | x_m, Θ) = log Σ_l W_lw p(C = l | x_m, Θ) (§IV-D)."""
+    """[M, V] log p(w | x_m, Θ) = log Σ_l W_lw p(C = l | x_m, Θ) (§IV-D); under the switch
+    model of the concept words W_l, the background words being what every place says."""
     return logsumexp(log_concept_posterior(theta, xy)[:, :, None] + theta.log_W[None], axis=1)
 
 
@@ -105,4 +116,4 @@ def best_word(theta: Theta, xy):
 def log_likelihood(theta: Theta, x, O):
     """Σ_t log p(x_t, O_t | Θ) over the teaching data, (C_t, i_t) summed out."""
     log_px_l = log_position_given_concept(theta, x) + theta.log_pi
-    return jnp.sum(logsumexp(log_px_l + O @ theta.log_W.T, axis=-1))
+    return jnp.sum(logsumexp(log_px_l + O @ token_log_W(theta).T, axis=-1))

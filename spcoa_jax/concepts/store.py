@@ -22,11 +22,14 @@ def _atomic(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
+OPTIONAL = ("log_W0", "log_lambda")
+
+
 def save_theta(folder, theta: Theta, vocab, hyper: Hyper, extra: dict | None = None) -> None:
     """Write Θ with its vocabulary (one word per column of W) and hyper-parameters."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    arrays = {k: np.asarray(v) for k, v in theta._asdict().items()}
+    arrays = {k: np.asarray(v) for k, v in theta._asdict().items() if v is not None}
     _atomic(folder / "theta.npz", lambda f: np.savez(f, **arrays))
     meta = {"vocab": list(vocab), "hyper": hyper._asdict(), **(extra or {})}
     _atomic(folder / "theta.json", lambda f: f.write(json.dumps(meta, ensure_ascii=False).encode()))
@@ -38,7 +41,9 @@ def load_theta(folder):
     try:
         meta = json.loads((folder / "theta.json").read_text(encoding="utf-8"))
         with np.load(folder / "theta.npz") as z:
-            theta = Theta(**{k: np.asarray(z[k]) for k in Theta._fields})
+            # the background-switch fields are there only for a Θ of that word model
+            theta = Theta(**{k: np.asarray(z[k]) for k in Theta._fields
+                             if k in z.files or k not in OPTIONAL})
     except (OSError, ValueError, KeyError) as err:
         raise SpcoaError(f"expected theta.npz and theta.json from 'spcoa learn --out' ({err})",
                          path=folder) from err

@@ -13,6 +13,7 @@ from spcoa_jax._exports import exports
 
 __all__, __getattr__, __dir__ = exports(__name__, {
     "spcoa_jax.experiments.config": ["Config", "load_config"],
+    "spcoa_jax.experiments.learning": ["ModelSpec", "model_spec", "fit_model"],
     "spcoa_jax.experiments.runner": ["run_experiment"],
     "spcoa_jax.experiments.teaching": ["Teaching", "dataset_teaching", "world_teaching"],
 })

@@ -25,8 +25,9 @@ from spcoa_jax.localize.presets import CONCEPT_MCL
 from spcoa_jax.tomlfile import read_toml
 from spcoa_jax.speech.segment import METHODS
 
-MODELS = ("spcoa", "dpm")
-"""Spatial-concept models: SpCoA (positions and words) and the words-only DPM baseline."""
+MODELS = ("spcoa", "spcoa_paper", "dpm")
+"""Spatial-concept models: the engine's SpCoA (positions and words), the paper's model as printed,
+and the words-only DPM baseline (experiments/learning.py, ``model_spec``)."""
 SOURCES = ("room", "floor", "dataset")
 POSITIONS = ("smoother", "dataset", "true")
 
@@ -67,13 +68,15 @@ class Speech:
 
 @dataclass(frozen=True)
 class Gibbs:
-    models: tuple = MODELS
+    models: tuple = ("spcoa", "dpm")
     chains: int = 16
     iterations: int = 100
     anneal: int = 0
     select: str = "joint"    # chain selection: "joint" | "likelihood" | "mi"
-    sampler: str = "blocked"  # C_t: "blocked" (eq. 13) | "collapsed" (W, φ, π integrated out)
-    words: str = "mi"        # SpCoA word weighting: "mi" | "all"
+    sampler: str = "collapsed"  # C_t: "collapsed" (W, φ, π integrated out) | "blocked" (eq. 13)
+    words: str = "switch"    # word model: "switch" (concept or background word per token) |
+                             # "mi" (weighted by mutual information with place) | "all"
+    hyper_prior: bool = True  # draw β0 and V0 from hyper-priors (concepts/hyperprior.py)
     L: int = 50
     K: int = 50
     alpha: float = 1.5
@@ -127,7 +130,7 @@ _CHOICES = {
     "world.source": SOURCES, "teaching.positions": POSITIONS, "dataset.units": ("", "m", "cm"),
     "speech.methods": METHODS, "gibbs.models": MODELS,
     "gibbs.select": ("joint", "likelihood", "mi"),
-    "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": ("mi", "all"),
+    "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": ("switch", "mi", "all"),
     "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
     "mcl.speech_likelihood": ("conditional", "joint"),
 }

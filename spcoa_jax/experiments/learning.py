@@ -9,24 +9,55 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from spcoa_jax.concepts.diagnostics import coclustering_agreement, selection_gap
 from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, concepts_used, fit, selected_state
 from spcoa_jax.concepts.gibbs import GibbsState
 from spcoa_jax.concepts.hyper import Hyper
+from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
 from spcoa_jax.experiments.teaching import Teaching, ari_against, place_name_par
 from spcoa_jax.speech.corpus import TRANSCRIPTS, Corpus, heard_corpus
 
 
-def fit_model(key, x, O, hyper: Hyper, model: str = "spcoa", *, chains: int, iterations: int,
-              anneal: int = 0, select: str = "joint", words: str = "mi",
-              sampler: str = "blocked") -> FitResult:
-    """SpCoA (``model="spcoa"``) on positions x [N, 2] and counts O [N, V], or the DPM
-    (``"dpm"``) on O alone, which has no ``anneal`` and no word weighting."""
+class ModelSpec(NamedTuple):
+    """What one model name fits with: its hyper-parameters, word model, sampler, hyper-priors."""
+
+    hyper: Hyper
+    words: str
+    sampler: str
+    prior: HyperPrior
+    positions: bool     # has position distributions (i_t, place names): not the DPM
+
+
+def model_spec(model: str, hyper: Hyper, *, words: str = "switch", sampler: str = "collapsed",
+               hyper_prior: bool = True) -> ModelSpec:
+    """``"spcoa"``: the engine's model (``words``, ``sampler`` and, with ``hyper_prior``,
+    β0 and V0 drawn from their hyper-priors: :class:`~spcoa_jax.concepts.hyperprior.HyperPrior`;
+    β0 stays fixed under the fractional counts of ``words="mi"``). ``"spcoa_paper"``: the paper's
+    model as printed, every word a concept word, its hyper-parameters (``Hyper()``'s, at
+    ``hyper``'s L and K), the blocked sampler. ``"dpm"``: the words-only baseline with the same
+    word model and priors as ``"spcoa"``."""
+    prior = HyperPrior() if hyper_prior else FIXED
+    if words == "mi":
+        prior = prior._replace(beta0=None)
+    if model == "spcoa_paper":
+        return ModelSpec(Hyper(L=hyper.L, K=hyper.K), "all", "blocked", FIXED, True)
     if model == "dpm":
-        return fit_dpm(key, O, hyper, chains=chains, iterations=iterations, select=select,
-                       sampler=sampler)
-    return fit(key, jnp.asarray(x), O, hyper, chains=chains, iterations=iterations,
-               anneal=anneal, select=select, words=words, sampler=sampler)
+        return ModelSpec(hyper._replace(K=1), "all" if words == "mi" else words, sampler,
+                         prior._replace(V0=None), False)
+    return ModelSpec(hyper, words, sampler, prior, True)
+
+
+def fit_model(key, x, O, spec: ModelSpec, *, chains: int, iterations: int, anneal: int = 0,
+              select: str = "joint") -> FitResult:
+    """Fit ``spec`` (:func:`model_spec`) to positions x [N, 2] and counts O [N, V]; the DPM
+    sees O alone and has no ``anneal``."""
+    if not spec.positions:
+        return fit_dpm(key, O, spec.hyper, chains=chains, iterations=iterations, select=select,
+                       sampler=spec.sampler, words=spec.words, prior=spec.prior)
+    return fit(key, jnp.asarray(x), O, spec.hyper, chains=chains, iterations=iterations,
+               anneal=anneal, select=select, words=spec.words, sampler=spec.sampler,
+               prior=spec.prior)
 
 
 class SeedLearned(NamedTuple):
@@ -37,28 +68,52 @@ class SeedLearned(NamedTuple):
     corpus: Corpus
 
 
-def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, hyper: Hyper, *,
+DIAGNOSTICS = ("log_joint", "selection_gap", "agreement_selected", "agreement_pairwise",
+               "concepts_spread")
+"""Per seed, label-invariant diagnostics of the chains (``spcoa learn`` reports their mean)."""
+
+
+def chain_diagnostics(r: FitResult) -> dict[str, float]:
+    """The selected chain's log joint and its lead over the best other chain, the mean ARI of
+    the selected chain's concepts against the other chains' and among all chains, and the sd of
+    the number of concepts over chains (all the same where the chains found one mode)."""
+    C = np.asarray(r.state.C)
+    L = r.state.theta.log_pi.shape[-1]
+    agreement = coclustering_agreement(C, r.selected, L)
+    used = [concepts_used(c, L) for c in C]
+    return {"log_joint": float(r.log_joint[r.selected]),
+            "selection_gap": selection_gap(r.log_joint, r.selected),
+            "agreement_selected": float(agreement.selected),
+            "agreement_pairwise": float(agreement.pairwise),
+            "concepts_spread": float(np.std(used))}
+
+
+def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelSpec, *,
                 speech: str = TRANSCRIPTS, segment_iterations: int = 100,
-                model: str = "spcoa", **fit_options) -> tuple[dict[str, list], SeedLearned]:
+                **fit_options) -> tuple[dict[str, list], SeedLearned]:
     """Learn seed s = 0 .. seeds−1 from ``teaching_of(s)``, its corpus as ``speech`` hears it
     (:func:`~spcoa_jax.speech.corpus.heard_corpus`) and ``fit_options`` of :func:`fit_model`.
 
     Returns the per-seed scores (``ARI_C``, ``ARI_i`` where the teaching has labels,
-    ``concepts_used``, and for SpCoA ``PAR_name``, one per teaching place of every seed) and
-    the first seed's result."""
-    scores: dict[str, list] = {"ARI_C": [], "ARI_i": [], "concepts_used": [], "PAR_name": []}
+    ``concepts_used``, and for a model with positions ``PAR_name``, one per teaching spot of
+    every seed) and the first seed's result."""
+    scores: dict[str, list] = {"ARI_C": [], "ARI_i": [], "concepts_used": [], "PAR_name": [],
+                               **{k: [] for k in DIAGNOSTICS}}
+    L, K = spec.hyper.L, spec.hyper.K
     first = None
     for seed in range(seeds):
         teaching = teaching_of(seed)
         k_words, key = jax.random.split(jax.random.key(seed))
         corpus = heard_corpus(k_words, teaching.sentences, speech, segment_iterations)
-        r = fit_model(key, teaching.x, corpus.O, hyper, model, **fit_options)
+        r = fit_model(key, teaching.x, corpus.O, spec, **fit_options)
         s = selected_state(r)
         if teaching.labels is not None:
-            scores["ARI_C"].append(ari_against(s.C, teaching.labels, hyper.L))
-            scores["ARI_i"].append(ari_against(s.i, teaching.places, hyper.K))
-        scores["concepts_used"].append(concepts_used(s.C, hyper.L))
-        if model == "spcoa" and teaching.names:
+            scores["ARI_C"].append(ari_against(s.C, teaching.labels, L))
+            scores["ARI_i"].append(ari_against(s.i, teaching.spots, K))
+        scores["concepts_used"].append(concepts_used(s.C, L))
+        for k, v in chain_diagnostics(r).items():
+            scores[k].append(v)
+        if spec.positions and teaching.names:
             scores["PAR_name"] += place_name_par(s.theta, teaching, corpus.syllables)
         first = first or SeedLearned(s, r, corpus)
     return scores, first

@@ -28,7 +28,7 @@ from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.experiments.learning import fit_model
+from spcoa_jax.experiments.learning import ModelSpec, fit_model, model_spec
 from spcoa_jax.experiments.teaching import (Teaching, ari_against, dataset_teaching,
                                             place_name_par, world_teaching)
 from spcoa_jax.localize.concept_mcl import (SpeechEvidence, Utterances, concept_hooks,
@@ -74,6 +74,13 @@ def hyper_of(config: Config) -> Hyper:
     g = config.gibbs
     return Hyper(L=g.L, K=g.K, alpha=g.alpha, gamma=g.gamma, beta0=g.beta0, kappa0=g.kappa0,
                  V0=((g.V0, 0.0), (0.0, g.V0)), nu0=g.nu0)
+
+
+def spec_of(config: Config, model: str) -> ModelSpec:
+    """What ``model`` fits with under the config's [gibbs] settings."""
+    g = config.gibbs
+    return model_spec(model, hyper_of(config), words=g.words, sampler=g.sampler,
+                      hyper_prior=g.hyper_prior)
 
 
 class DatasetSource:
@@ -155,18 +162,19 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
     """Gibbs for one condition: SpCoA on (x, O) or the DPM on O alone; ARI of C and i against
     the labels and places, and for SpCoA the PAR of the name it says at each place."""
     start = time.perf_counter()
-    g, hyper = config.gibbs, hyper_of(config)
+    g, spec = config.gibbs, spec_of(config, model)
     k = jax.random.fold_in(jax.random.fold_in(key, FIT),
                            METHODS.index(method) * len(MODELS) + MODELS.index(model))
     O = np.asarray(heard.segmentation.O, np.float32)
-    r = fit_model(k, x, O, hyper, model, chains=g.chains, iterations=g.iterations,
-                  anneal=g.anneal, select=g.select, words=g.words, sampler=g.sampler)
+    r = fit_model(k, x, O, spec, chains=g.chains, iterations=g.iterations, anneal=g.anneal,
+                  select=g.select)
     s = selected_state(r)
     t = inp.teaching
-    metrics = {"ARI_C": ari_against(s.C, t.labels, hyper.L), "PAR_sentence": heard.par_sentence}
+    metrics = {"ARI_C": ari_against(s.C, t.labels, spec.hyper.L),
+               "PAR_sentence": heard.par_sentence}
     theta = s.theta  # log W cut back to the discovered words by fit
-    if model == "spcoa":  # the DPM has no position distributions, hence no i_t and no names
-        metrics["ARI_i"] = ari_against(s.i, t.places, hyper.K)
+    if spec.positions:  # the DPM has no position distributions, hence no i_t and no names
+        metrics["ARI_i"] = ari_against(s.i, t.spots, spec.hyper.K)
         metrics["PAR_name"] = float(np.mean(place_name_par(theta, t._replace(x=np.asarray(x)),
                                                            heard.word_syllables)))
     return Learned(r, theta, np.asarray(s.C), np.asarray(s.i),
@@ -175,14 +183,21 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
 
 
 def padded_theta(config: Config, theta: Theta, where: str) -> Theta:
-    """Θ with log W padded to ``mcl.max_vocab`` words."""
+    """Θ with log W (and log W_0) padded to ``mcl.max_vocab`` words; a Θ without background
+    words gets λ = 1, so that every condition's Θ has one shape (the same token model)."""
     V = theta.log_W.shape[1]
     if V > config.mcl.max_vocab:
         raise SpcoaError(f"{where} learned {V} words, more than mcl.max_vocab = "
                          f"{config.mcl.max_vocab}; raise it", key="mcl.max_vocab")
-    log_W = jnp.pad(jnp.asarray(theta.log_W), ((0, 0), (0, config.mcl.max_vocab - V)),
-                    constant_values=ABSENT_LOG_W)
-    return jax.tree.map(jnp.asarray, theta._replace(log_W=log_W))
+    pad = config.mcl.max_vocab - V
+    log_W = jnp.pad(jnp.asarray(theta.log_W), ((0, 0), (0, pad)), constant_values=ABSENT_LOG_W)
+    if theta.log_W0 is None:
+        log_W0, log_lambda = jnp.full(config.mcl.max_vocab, ABSENT_LOG_W), jnp.float32(0.0)
+    else:
+        log_W0 = jnp.pad(jnp.asarray(theta.log_W0), (0, pad), constant_values=ABSENT_LOG_W)
+        log_lambda = theta.log_lambda
+    return jax.tree.map(jnp.asarray, theta._replace(log_W=log_W, log_W0=log_W0,
+                                                    log_lambda=log_lambda))
 
 
 def test_utterances(config: Config, problem: Problem, words, vocab, word_weights) -> Utterances:

@@ -202,11 +202,11 @@ class _Learner:
                 r = pipeline.learn(config, key, x, inp, heard[method], method, model)
                 learned[method, model] = r
                 self.bar.advance(1, f"trial {t} {method}/{model}")
-                if model == "spcoa":
+                if pipeline.spec_of(config, model).positions:
                     seg = heard[method].segmentation
                     runs.append(pipeline.Run(
-                        t, f"{method}_spcoa", inp.problem,
-                        pipeline.padded_theta(config, r.theta, f"trial {t} {method}/spcoa"),
+                        t, f"{method}_{model}", inp.problem,
+                        pipeline.padded_theta(config, r.theta, f"trial {t} {method}/{model}"),
                         pipeline.test_utterances(config, inp.problem, heard[method].test_words,
                                                  seg.vocab, r.word_weights)))
         return TrialLearned(t, inp, x, heard, learned, runs)
@@ -248,8 +248,8 @@ def record_batch(config: Config, trials: list[TrialLearned], out: Path | None,
                 r = tl.learned[method, model]
                 record = {"trial": tl.trial, "condition": f"{method}/{model}", **r.metrics}
                 seconds = r.seconds
-                if model == "spcoa":
-                    record.update(metrics[tl.trial, f"{method}_spcoa"])
+                if (tl.trial, f"{method}_{model}") in metrics:
+                    record.update(metrics[tl.trial, f"{method}_{model}"])
                     seconds += share
                 record["seconds"] = seconds
                 lines.append(record)
@@ -272,13 +272,12 @@ def _save_learning(out: Path, config: Config, tl: TrialLearned) -> None:
                  origin=np.asarray(g.origin, np.float32))
     save_npz(folder / "teaching.npz", x=np.asarray(x, np.float32),
              labels=np.asarray(inp.teaching.labels), places=np.asarray(inp.teaching.places))
-    hyper = pipeline.hyper_of(config)
     for method in config.speech.methods:
         for model in config.gibbs.models:
             r = tl.learned[method, model]
             sub = folder / f"{method}_{model}"
             save_theta(sub, r.theta, heard[method].segmentation.vocab,
-                       hyper if model == "spcoa" else hyper._replace(K=1),
+                       pipeline.spec_of(config, model).hyper,
                        {"word_weights": r.word_weights.tolist(), "model": model,
                         "words": method})
             save_npz(sub / "assign.npz", C=r.C, i=r.i)

@@ -1,0 +1,171 @@
+"""The background-switch word model and the hyper-priors against exact answers: chains of the
+tiny problem against the enumerated posterior of (C, i) (switches and hyper-parameters summed
+out), the switch model's evidence against a direct product of predictives, the grid evidence
+against its dense definition."""
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.special import gammaln
+
+from spcoa_jax.concepts.fit import fit
+from spcoa_jax.concepts.hyper import Hyper, counts, factor_terms, log_joint_collapsed
+from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, log_dirichlet_multinomial_grid,
+                                           log_joint_marginal)
+from spcoa_jax.concepts.likelihood import log_likelihood, token_log_W
+from spcoa_jax.concepts.switch import log_switch_evidence
+from spcoa_jax.errors import SpcoaError
+
+TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
+             V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0, beta_bg=0.7, lambda_a=1.5, lambda_b=1.0)
+X = jnp.array([[0.0, 0.1], [0.2, -0.1], [1.2, 1.0], [0.9, 1.3]])
+O = jnp.array([[1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 1.0, 1.0]])
+PRIOR = HyperPrior(beta0=(0.2, 1.0, 3.0), V0=(0.1, 0.5, 2.0))
+CHAINS, SWEEPS = 3000, 25
+
+
+def _canonical(labels):
+    first = {}
+    return tuple(first.setdefault(v, len(first)) for v in labels)
+
+
+def _switch_tables():
+    """Every concept-token table s ≤ O of the tiny corpus, [S, N, V]."""
+    entries = [(t, v) for t in range(O.shape[0]) for v in range(O.shape[1]) if O[t, v] > 0]
+    tables = []
+    for split in itertools.product(*[range(int(O[t, v]) + 1) for t, v in entries]):
+        s = np.zeros(O.shape, np.float32)
+        for (t, v), o in zip(entries, split):
+            s[t, v] = o
+        tables.append(s)
+    return jnp.asarray(np.stack(tables))
+
+
+def _exact(prior):
+    """p(C, i | x, O) by enumeration of C, i and the switches, canonical labels."""
+    states = jnp.array(list(itertools.product(range(2), repeat=X.shape[0])))
+    tables = _switch_tables()
+
+    def lj(C, i, s):
+        return (log_joint_marginal(X, s, C, i, TINY, prior, None, 8)
+                + log_switch_evidence(O, s, TINY, jnp.ones(O.shape[1], bool)))
+
+    grid = jax.jit(jax.vmap(jax.vmap(jax.vmap(lj, (None, None, 0)), (None, 0, None)),
+                            (0, None, None)))(states, states, tables)
+    grid = np.asarray(grid, np.float64)
+    p = np.exp(np.logaddexp.reduce(grid, axis=-1) - np.logaddexp.reduce(grid.ravel()))
+    exact = {}
+    for a, C in enumerate(np.asarray(states)):
+        for b, i in enumerate(np.asarray(states)):
+            key = (_canonical(C), _canonical(i))
+            exact[key] = exact.get(key, 0.0) + p[a, b]
+    return exact
+
+
+def _assert_chains_match(result, exact):
+    seen = {}
+    for C, i in zip(np.asarray(result.state.C), np.asarray(result.state.i)):
+        key = (_canonical(C), _canonical(i))
+        seen[key] = seen.get(key, 0) + 1
+    keys = sorted(exact, key=exact.get, reverse=True)
+    expected = np.array([exact[k] for k in keys]) * CHAINS
+    observed = np.array([seen.get(k, 0) for k in keys], float)
+    assert observed.sum() == CHAINS and set(seen) <= set(exact)
+    big = expected >= 5  # chi-square needs expected counts >= 5; pool the rest into one bin
+    obs = np.append(observed[big], observed[~big].sum())
+    exp = np.append(expected[big], expected[~big].sum())
+    assert stats.chisquare(obs, exp).pvalue > 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("prior", [FIXED, PRIOR], ids=["fixed", "hyper_prior"])
+def test_switch_chains_match_enumerated_posterior(prior):
+    r = fit(jax.random.key(11), X, O, TINY, chains=CHAINS, iterations=SWEEPS, words="switch",
+            sampler="collapsed", prior=prior)
+    _assert_chains_match(r, _exact(prior))
+
+
+def test_collapsed_chains_with_hyper_prior_match_enumeration():
+    # all words, hyper-priors on β0 and V0: the enumeration with the grids summed out
+    r = fit(jax.random.key(12), X, O, TINY, chains=CHAINS, iterations=SWEEPS, words="all",
+            sampler="collapsed", prior=PRIOR)
+    states = jnp.array(list(itertools.product(range(2), repeat=X.shape[0])))
+    lj = jax.jit(jax.vmap(jax.vmap(lambda C, i: log_joint_marginal(X, O, C, i, TINY, PRIOR,
+                                                                   None, 8),
+                                   (None, 0)), (0, None)))(states, states)
+    lj = np.asarray(lj, np.float64)
+    p = np.exp(lj - np.logaddexp.reduce(lj.ravel()))
+    exact = {}
+    for a, C in enumerate(np.asarray(states)):
+        for b, i in enumerate(np.asarray(states)):
+            key = (_canonical(C), _canonical(i))
+            exact[key] = exact.get(key, 0.0) + p[a, b]
+    _assert_chains_match(r, exact)
+
+
+def test_switch_evidence_is_the_product_of_sequential_predictives():
+    # p(background words, switches) token by token: Beta–Bernoulli and Pólya urn predictives
+    s = np.array([[1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 1]], np.float64)
+    Onp = np.asarray(O, np.float64)
+    V, h = Onp.shape[1], TINY
+    log_p, S1, S0, m = 0.0, 0, 0, np.zeros(V)
+    for t in range(Onp.shape[0]):
+        for v in range(V):
+            c, o = int(Onp[t, v]), int(s[t, v])
+            log_p += gammaln(c + 1) - gammaln(o + 1) - gammaln(c - o + 1)
+            for n in range(c):
+                concept = n < o  # any fixed order of the exchangeable tokens
+                log_p += np.log(((h.lambda_a + S1) if concept else (h.lambda_b + S0))
+                                / (h.lambda_a + h.lambda_b + S1 + S0))
+                if concept:
+                    S1 += 1
+                else:
+                    log_p += np.log((m[v] + h.beta_bg) / (m.sum() + V * h.beta_bg))
+                    m[v] += 1
+                    S0 += 1
+    got = log_switch_evidence(O, jnp.asarray(s, jnp.float32), h, jnp.ones(V, bool))
+    np.testing.assert_allclose(float(got), log_p, rtol=1e-5)
+
+
+def test_grid_evidence_matches_dense_dirichlet_multinomials():
+    rng = np.random.default_rng(0)
+    mask = jnp.arange(7) < 6  # a padded column: outside the vocabulary, never counted
+    n = jnp.asarray(rng.integers(0, 4, (5, 7)) * np.asarray(mask), jnp.float32)
+    grid = (0.05, 0.5, 2.0)
+    got = log_dirichlet_multinomial_grid(n, mask[None, :], grid, 1.0, 16)
+    C = jnp.zeros(5, jnp.int32)
+    for g, value in zip(grid, np.asarray(got)):
+        c = counts(jnp.zeros((5, 2)), n, jnp.arange(5), C, 5, 1)
+        want = factor_terms(c, TINY._replace(L=5, K=1, beta0=g), mask)["beta0"]
+        np.testing.assert_allclose(value, float(want), rtol=1e-5)
+
+
+def test_fixed_prior_score_is_the_collapsed_joint():
+    C, i = jnp.array([0, 0, 1, 1]), jnp.array([0, 1, 1, 0])
+    assert float(log_joint_marginal(X, O, C, i, TINY, FIXED, None, 8)) == float(
+        log_joint_collapsed(X, O, C, i, TINY))
+
+
+def test_token_model_mixes_concept_and_background_words():
+    r = fit(jax.random.key(3), X, O, TINY, chains=4, iterations=5, words="switch",
+            sampler="collapsed")
+    theta = jax.tree.map(lambda a: a[0], r.state.theta)
+    lam = np.exp(float(theta.log_lambda))
+    want = np.log(lam * np.exp(theta.log_W) + (1 - lam) * np.exp(theta.log_W0))
+    np.testing.assert_allclose(np.asarray(token_log_W(theta)), want, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.exp(np.asarray(token_log_W(theta))).sum(-1), 1.0, rtol=1e-5)
+    assert np.isfinite(float(log_likelihood(theta, X, O)))
+
+
+def test_switch_needs_whole_counts_and_the_collapsed_sampler():
+    with pytest.raises(SpcoaError, match="collapsed"):
+        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="switch")
+    with pytest.raises(SpcoaError, match="integer"):
+        fit(jax.random.key(0), X, O * 0.5, TINY, chains=2, iterations=1, words="switch",
+            sampler="collapsed")
+    with pytest.raises(SpcoaError, match="β0"):
+        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="mi", prior=PRIOR)
