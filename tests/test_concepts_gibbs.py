@@ -2,9 +2,6 @@
 posterior of (C, i) on a tiny problem, the NIW closed form, degenerate inputs, reproducibility."""
 
 import itertools
-import os
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -140,28 +137,8 @@ def test_degenerate_inputs_have_no_nan(tiny_fit):
     assert np.array_equal(np.asarray(r.state.theta.mu), np.asarray(r2.state.theta.mu))
 
 
-_REPRODUCE = """
-import jax, jax.numpy as jnp, numpy as np
-from spcoa_jax.concepts.fit import fit
-from spcoa_jax.concepts.hyper import Hyper
-r = fit(jax.random.key(3), jnp.ones((3, 2)) * jnp.arange(3)[:, None],
-        jnp.array([[1.0, 0.0], [0.0, 0.0], [0.0, 2.0]]), Hyper(L=3, K=3), chains=4, iterations=3)
-result = repr((jax.device_count(), np.asarray(r.state.C).tolist(), np.asarray(r.state.i).tolist(),
-               np.asarray(r.log_joint).tolist()))
-"""
-
-
-def test_same_seed_same_result_on_one_and_four_devices():
-    # jax is initialised here with one device; four need a fresh interpreter
-    here = {}
-    exec(_REPRODUCE, here)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
-               JAX_PLATFORMS="cpu")
-    four = subprocess.run([sys.executable, "-c", _REPRODUCE + "print(result)"], env=env,
-                          check=True, capture_output=True, text=True).stdout.strip()
-    one, four = eval(here["result"]), eval(four)
-    assert one[0] == 1 and four[0] == 4
-    assert one[1:] == four[1:]
+# A seed's chains give the same numbers on one and on four devices: checked end to end, fit
+# included, by tests/test_experiments_run.py::test_four_devices_give_the_same_numbers.
 
 
 def test_resample_positions_draws_the_product_gaussian():

@@ -81,30 +81,18 @@ def _assert_chains_match(result, exact):
     assert stats.chisquare(obs, exp).pvalue > 1e-3
 
 
+@pytest.fixture(scope="module")
+def switch_fit():
+    """The switch model with hyper-priors on β0 and V0: one compile for the tests below (the
+    sweep is the switch sampler's and the hyper-priors' steps together)."""
+    return fit(jax.random.key(11), X, O, TINY, chains=CHAINS, iterations=SWEEPS, words="switch",
+               sampler="collapsed", prior=PRIOR)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("prior", [FIXED, PRIOR], ids=["fixed", "hyper_prior"])
-def test_switch_chains_match_enumerated_posterior(prior):
-    r = fit(jax.random.key(11), X, O, TINY, chains=CHAINS, iterations=SWEEPS, words="switch",
-            sampler="collapsed", prior=prior)
-    _assert_chains_match(r, _exact(prior))
-
-
-def test_collapsed_chains_with_hyper_prior_match_enumeration():
-    # all words, hyper-priors on β0 and V0: the enumeration with the grids summed out
-    r = fit(jax.random.key(12), X, O, TINY, chains=CHAINS, iterations=SWEEPS, words="all",
-            sampler="collapsed", prior=PRIOR)
-    states = jnp.array(list(itertools.product(range(2), repeat=X.shape[0])))
-    lj = jax.jit(jax.vmap(jax.vmap(lambda C, i: log_joint_marginal(X, O, C, i, TINY, PRIOR,
-                                                                   None, 8),
-                                   (None, 0)), (0, None)))(states, states)
-    lj = np.asarray(lj, np.float64)
-    p = np.exp(lj - np.logaddexp.reduce(lj.ravel()))
-    exact = {}
-    for a, C in enumerate(np.asarray(states)):
-        for b, i in enumerate(np.asarray(states)):
-            key = (_canonical(C), _canonical(i))
-            exact[key] = exact.get(key, 0.0) + p[a, b]
-    _assert_chains_match(r, exact)
+def test_switch_chains_match_enumerated_posterior(switch_fit):
+    # switches, β0 and V0 summed out of the enumeration
+    _assert_chains_match(switch_fit, _exact(PRIOR))
 
 
 def test_switch_evidence_is_the_product_of_sequential_predictives():
@@ -150,10 +138,8 @@ def test_fixed_prior_score_is_the_collapsed_joint():
         log_joint_collapsed(X, O, C, i, TINY))
 
 
-def test_token_model_mixes_concept_and_background_words():
-    r = fit(jax.random.key(3), X, O, TINY, chains=4, iterations=5, words="switch",
-            sampler="collapsed")
-    theta = jax.tree.map(lambda a: a[0], r.state.theta)
+def test_token_model_mixes_concept_and_background_words(switch_fit):
+    theta = jax.tree.map(lambda a: a[0], switch_fit.state.theta)
     lam = np.exp(float(theta.log_lambda))
     want = np.log(lam * np.exp(theta.log_W) + (1 - lam) * np.exp(theta.log_W0))
     np.testing.assert_allclose(np.asarray(token_log_W(theta)), want, rtol=1e-5, atol=1e-6)

@@ -228,3 +228,44 @@ def test_parse_words_is_the_exact_optimum():
 def test_resolved_config_is_json():
     c = cfg.Config()
     assert json.loads(json.dumps(cfg.to_dict(c)))["gibbs"]["models"] == ["spcoa", "dpm"]
+
+
+def _theta(rng, L, V, K=2, background=False):
+    from spcoa_jax.concepts.hyper import Theta
+
+    def norm(a):
+        return np.log(a / a.sum(-1, keepdims=True)).astype(np.float32)
+
+    extra = dict(log_W0=norm(rng.random(V)), log_lambda=np.float32(np.log(0.3))) if background \
+        else {}
+    return Theta(norm(rng.random((L, V))), rng.random((K, 2)).astype(np.float32),
+                 np.tile(np.eye(2, dtype=np.float32), (K, 1, 1)), norm(rng.random((L, K))),
+                 norm(rng.random(L)), **extra)
+
+
+def test_padded_theta_gives_every_model_one_shape_and_keeps_its_token_model():
+    import jax.numpy as jnp
+
+    from spcoa_jax.concepts.likelihood import log_p_O, token_log_W
+    from spcoa_jax.experiments.pipeline import padded_theta
+
+    rng = np.random.default_rng(0)
+    c = cfg.Config(mcl=cfg.MCL(max_vocab=8))
+    O_t = jnp.array([1.0, 0.0, 2.0, 0.0, 1.0])
+    for background in (False, True):
+        theta = _theta(rng, 3, 5, background=background)
+        padded = padded_theta(c, theta, "test")
+        assert padded.log_W.shape == (3, 8) and padded.log_W0.shape == (8,)
+        assert padded.log_lambda.shape == ()
+        want = np.asarray(token_log_W(jax_tree(theta)))
+        np.testing.assert_array_equal(np.asarray(token_log_W(padded))[:, :5], want)
+        # the padding's words hold no mass: the same value (up to the sum's order)
+        assert float(log_p_O(padded, jnp.pad(O_t, (0, 3)))) == pytest.approx(
+            float(log_p_O(jax_tree(theta), O_t)), rel=1e-6)
+
+
+def jax_tree(theta):
+    import jax
+    import jax.numpy as jnp
+
+    return jax.tree.map(jnp.asarray, theta)

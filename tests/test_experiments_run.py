@@ -37,6 +37,9 @@ chains = 4
 iterations = 3
 L = 10
 K = 10
+sampler = "blocked"   # the runner's mechanics are under test here: the model that compiles
+words = "all"         # fastest (the engine's default model: test_concepts_switch.py and
+hyper_prior = false   # test_dataset_cli.py)
 [mcl]
 particles = 32
 lag = 0

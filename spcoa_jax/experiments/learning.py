@@ -109,7 +109,8 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
         s = selected_state(r)
         if teaching.labels is not None:
             scores["ARI_C"].append(ari_against(s.C, teaching.labels, L))
-            scores["ARI_i"].append(ari_against(s.i, teaching.spots, K))
+            if spec.positions:  # the DPM has one position distribution: no i_t to score
+                scores["ARI_i"].append(ari_against(s.i, teaching.spots, K))
         scores["concepts_used"].append(concepts_used(s.C, L))
         for k, v in chain_diagnostics(r).items():
             scores[k].append(v)
