@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from enumeration import assert_chains_match, partition_posterior
+
 from spcoa_jax.concepts.fit import fit
 from spcoa_jax.concepts.gibbs import collapsed_concepts, sparse_words, words_bucket
 from spcoa_jax.errors import SpcoaError
@@ -19,11 +21,6 @@ TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.
              V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0)
 X = jnp.array([[0.0, 0.1], [0.2, -0.1], [1.2, 1.0], [0.9, 1.3]])
 O = jnp.array([[1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 1.0, 1.0]])
-
-
-def _canonical(labels):
-    first = {}
-    return tuple(first.setdefault(v, len(first)) for v in labels)
 
 
 CHAINS, SWEEPS = 4000, 25  # every fit of the TINY problem below shares this one compile
@@ -48,30 +45,10 @@ def test_collapsed_sampler_matches_enumerated_collapsed_posterior():
 
 
 def _assert_matches_enumeration(result):
-    N = X.shape[0]
-    states = list(itertools.product(range(2), repeat=N))
+    states = jnp.array(list(itertools.product(range(2), repeat=X.shape[0])))
     lj = jax.jit(jax.vmap(jax.vmap(lambda C, i: log_joint_collapsed(X, O, C, i, TINY),
-                                   (None, 0)), (0, None)))(jnp.array(states), jnp.array(states))
-    p = np.exp(np.asarray(lj, np.float64) - np.logaddexp.reduce(np.asarray(lj, np.float64).ravel()))
-    exact = {}
-    for a, C in enumerate(states):
-        for b, i in enumerate(states):
-            key = (_canonical(C), _canonical(i))
-            exact[key] = exact.get(key, 0.0) + p[a, b]
-    chains = CHAINS
-    s = result.state
-    seen = {}
-    for C, i in zip(np.asarray(s.C), np.asarray(s.i)):
-        key = (_canonical(C), _canonical(i))
-        seen[key] = seen.get(key, 0) + 1
-    keys = sorted(exact, key=exact.get, reverse=True)
-    expected = np.array([exact[k] for k in keys]) * chains
-    observed = np.array([seen.get(k, 0) for k in keys], float)
-    assert observed.sum() == chains and set(seen) <= set(exact)
-    big = expected >= 5  # chi-square needs expected counts >= 5; pool the rest into one bin
-    obs = np.append(observed[big], observed[~big].sum())
-    exp = np.append(expected[big], expected[~big].sum())
-    assert stats.chisquare(obs, exp).pvalue > 1e-3
+                                   (None, 0)), (0, None)))(states, states)
+    assert_chains_match(result.state.C, result.state.i, partition_posterior(lj, states))
 
 
 def test_niw_posterior_matches_closed_form():

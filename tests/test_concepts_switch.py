@@ -9,9 +9,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import stats
 from scipy.special import gammaln
 
+from enumeration import assert_chains_match, partition_posterior
 from spcoa_jax.concepts.fit import fit
 from spcoa_jax.concepts.hyper import Hyper, counts, factor_terms, log_joint_collapsed
 from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, log_dirichlet_multinomial_grid,
@@ -26,11 +26,6 @@ X = jnp.array([[0.0, 0.1], [0.2, -0.1], [1.2, 1.0], [0.9, 1.3]])
 O = jnp.array([[1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 1.0, 1.0]])
 PRIOR = HyperPrior(beta0=(0.2, 1.0, 3.0), V0=(0.1, 0.5, 2.0))
 CHAINS, SWEEPS = 3000, 25
-
-
-def _canonical(labels):
-    first = {}
-    return tuple(first.setdefault(v, len(first)) for v in labels)
 
 
 def _switch_tables():
@@ -56,29 +51,8 @@ def _exact(prior):
 
     grid = jax.jit(jax.vmap(jax.vmap(jax.vmap(lj, (None, None, 0)), (None, 0, None)),
                             (0, None, None)))(states, states, tables)
-    grid = np.asarray(grid, np.float64)
-    p = np.exp(np.logaddexp.reduce(grid, axis=-1) - np.logaddexp.reduce(grid.ravel()))
-    exact = {}
-    for a, C in enumerate(np.asarray(states)):
-        for b, i in enumerate(np.asarray(states)):
-            key = (_canonical(C), _canonical(i))
-            exact[key] = exact.get(key, 0.0) + p[a, b]
-    return exact
-
-
-def _assert_chains_match(result, exact):
-    seen = {}
-    for C, i in zip(np.asarray(result.state.C), np.asarray(result.state.i)):
-        key = (_canonical(C), _canonical(i))
-        seen[key] = seen.get(key, 0) + 1
-    keys = sorted(exact, key=exact.get, reverse=True)
-    expected = np.array([exact[k] for k in keys]) * CHAINS
-    observed = np.array([seen.get(k, 0) for k in keys], float)
-    assert observed.sum() == CHAINS and set(seen) <= set(exact)
-    big = expected >= 5  # chi-square needs expected counts >= 5; pool the rest into one bin
-    obs = np.append(observed[big], observed[~big].sum())
-    exp = np.append(expected[big], expected[~big].sum())
-    assert stats.chisquare(obs, exp).pvalue > 1e-3
+    return partition_posterior(np.logaddexp.reduce(np.asarray(grid, np.float64), axis=-1),
+                               states)
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +66,7 @@ def switch_fit():
 @pytest.mark.slow
 def test_switch_chains_match_enumerated_posterior(switch_fit):
     # switches, β0 and V0 summed out of the enumeration
-    _assert_chains_match(switch_fit, _exact(PRIOR))
+    assert_chains_match(switch_fit.state.C, switch_fit.state.i, _exact(PRIOR))
 
 
 def test_switch_evidence_is_the_product_of_sequential_predictives():

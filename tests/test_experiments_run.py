@@ -78,12 +78,14 @@ def _numbers(out: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory, sigverse_path):
+    """The uninterrupted reference run, on four (host) devices: the resumed run below, on one,
+    must give its numbers, so one comparison covers both the resume and the device count."""
     tmp = tmp_path_factory.mktemp("run")
     config = tmp / "tiny.toml"
     config.write_text(TINY.format(data=sigverse_path))
     out = tmp / "uninterrupted"
-    done = subprocess.run(_command(config, out), env=_env(tmp), capture_output=True, text=True,
-                          timeout=1800)
+    done = subprocess.run(_command(config, out), env=_env(tmp, devices=4), capture_output=True,
+                          text=True, timeout=1800)
     assert done.returncode == 0, done.stderr[-3000:]
     return tmp, config, out, json.loads(done.stdout.splitlines()[-1])
 
@@ -140,7 +142,7 @@ def test_result_folder_contract(tiny):
         assert np.isfinite(p["after_w"]).all() and p["x_true"].shape == (3,)
 
 
-def test_kill_and_resume_reproduces_the_uninterrupted_run(tiny):
+def test_kill_and_resume_on_one_device_reproduces_the_uninterrupted_run_on_four(tiny):
     tmp, config, reference, _ = tiny
     out = tmp / "resumed"
     # a harness that started us in the background (``cmd &`` in a script) left SIGINT ignored,
@@ -171,15 +173,6 @@ def test_kill_and_resume_reproduces_the_uninterrupted_run(tiny):
     again = subprocess.run(_command(config, out), env=_env(tmp), capture_output=True, text=True,
                            timeout=300)
     assert again.returncode == 0 and _numbers(out) == _numbers(reference)
-
-
-def test_four_devices_give_the_same_numbers(tiny):
-    tmp, config, reference, _ = tiny
-    out = tmp / "four"
-    done = subprocess.run(_command(config, out) + ["--set", "gibbs.chains=4"],
-                          env=_env(tmp, devices=4), capture_output=True, text=True, timeout=1800)
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert _numbers(out) == _numbers(reference)
 
 
 def test_other_config_in_the_same_folder_is_refused(tiny):

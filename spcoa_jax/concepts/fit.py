@@ -92,8 +92,10 @@ def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: in
 
 def count_bucket(O) -> int:
     """A bound on every count the hyper-priors' histograms see (data per cell, tokens per
-    cell): max(N, tokens) rounded up to a power of two, so similar corpora share a compile."""
-    most = max(int(O.shape[0]), int(jnp.sum(O)))
+    cell): max(N, tokens) rounded up to a power of two, at least 1,024, so that every corpus of
+    up to 1,024 tokens shares one compile (a trial's segmentations each hear another number of
+    tokens; the histogram's length costs 13 log-gammas per entry and sweep, little)."""
+    most = max(int(O.shape[0]), int(jnp.sum(O)), 1024)
     return 1 << max(most - 1, 0).bit_length()
 
 

@@ -37,10 +37,10 @@ def _rising(x, k):
 
 
 def max_repeat(O) -> int:
-    """Most tokens of one word in one utterance, rounded up to a power of two: the switch
-    draw's number of outcomes (one compile for similar corpora)."""
+    """Most tokens of one word in one utterance, rounded up to a power of two, at least 4: the
+    switch draw's number of outcomes (one compile for the corpora of similar utterances)."""
     most = int(jnp.max(jnp.asarray(O), initial=1))
-    return 1 << max(most - 1, 0).bit_length()
+    return 1 << max(most - 1, 3).bit_length()
 
 
 def init_switches(key, count, repeat: int):

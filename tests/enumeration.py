@@ -1,0 +1,41 @@
+"""What the concept samplers' exactness tests share: the posterior of the partitions (C, i) of
+a tiny problem by enumeration, and a chi-square test of the chains' final states against it."""
+
+import numpy as np
+from scipy import stats
+
+
+def canonical(labels):
+    """A partition's labels renamed in order of first appearance (label switching removed)."""
+    first = {}
+    return tuple(first.setdefault(v, len(first)) for v in labels)
+
+
+def partition_posterior(log_p, states) -> dict:
+    """{(C, i) canonical: probability} from log p [len(states), len(states)] over every (C, i)."""
+    log_p = np.asarray(log_p, np.float64)
+    p = np.exp(log_p - np.logaddexp.reduce(log_p.ravel()))
+    exact = {}
+    for a, C in enumerate(np.asarray(states)):
+        for b, i in enumerate(np.asarray(states)):
+            key = (canonical(C), canonical(i))
+            exact[key] = exact.get(key, 0.0) + p[a, b]
+    return exact
+
+
+def assert_chains_match(C, i, exact: dict) -> None:
+    """The chains' final (C, i) [chains, N] are draws from ``exact`` (chi-square, p > 1e-3)."""
+    C, i = np.asarray(C), np.asarray(i)
+    chains = C.shape[0]
+    seen = {}
+    for c, k in zip(C, i):
+        key = (canonical(c), canonical(k))
+        seen[key] = seen.get(key, 0) + 1
+    keys = sorted(exact, key=exact.get, reverse=True)
+    expected = np.array([exact[k] for k in keys]) * chains
+    observed = np.array([seen.get(k, 0) for k in keys], float)
+    assert observed.sum() == chains and set(seen) <= set(exact)
+    big = expected >= 5  # chi-square needs expected counts >= 5; pool the rest into one bin
+    obs = np.append(observed[big], observed[~big].sum())
+    exp = np.append(expected[big], expected[~big].sum())
+    assert stats.chisquare(obs, exp).pvalue > 1e-3
