@@ -142,6 +142,8 @@ def log_switch_evidence(O, concept, hyper: Hyper, word_mask):
     coefficients of the (utterance, word) splits included: what the switch model adds to the
     collapsed joint (the concept words' Dirichlet–multinomials are the usual term)."""
     background = O - concept
+    if word_mask is None:
+        word_mask = jnp.ones(O.shape[1], bool)
     m_v = jnp.where(word_mask, background.sum(0), 0.0)
     V = jnp.sum(word_mask)
     S1, S0 = jnp.sum(concept), jnp.sum(background)
