@@ -4,6 +4,7 @@ its names lives, and importing the package (or a light module inside it) costs n
 from __future__ import annotations
 
 import importlib
+import types
 
 
 def exports(package: str, homes: dict[str, list[str]]):
@@ -16,6 +17,10 @@ def exports(package: str, homes: dict[str, list[str]]):
         if name not in home:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         value = getattr(importlib.import_module(home[name]), name)
+        if isinstance(value, types.ModuleType):
+            # a subpackage's function named like its module (localize.mcl.mcl): once that module
+            # is imported, the import system binds the name in the subpackage to the module
+            value = getattr(value, name)
         namespace[name] = value  # later lookups skip this function
         return value
 

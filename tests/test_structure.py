@@ -7,6 +7,8 @@ subpackages of ``spcoa_jax`` import each other, and ``kernels`` imports nothing 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -95,3 +97,11 @@ def test_help_imports_no_heavy_dependency():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_public_function_named_like_its_module_stays_the_function():
+    # once spcoa_jax.localize.mcl (the module) is imported, the import system binds "mcl" in
+    # the subpackage to the module; the top-level name must still be the function
+    code = ("import spcoa_jax.localize.mcl, spcoa_jax.speech.segment, spcoa_jax as sp; "
+            "assert callable(sp.mcl) and callable(sp.segment) and callable(sp.fit)")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
