@@ -138,8 +138,8 @@ def log_gamma(key, a):
     In log space because for a ~ 0.01 the draw itself underflows float32. Every element's
     value is its first accepted proposal of a sequence of fresh, independent ones, whichever
     retry round supplies them, so the draw is exact; a ``while_loop`` runs retry rounds until
-    no element is pending. The fixed rounds' words come from one pooled Philox evaluation
-    (:func:`_pooled_words`).
+    no element is pending. The first proposal's and the fixed rounds' words come from one pooled
+    Philox evaluation (:func:`_pooled_words`).
     """
     a = jnp.asarray(a, jnp.float32)
     shape = a.shape
@@ -148,13 +148,13 @@ def log_gamma(key, a):
     padded = -(-max(n, 1) // span) * span
     a = jnp.pad(a.reshape(-1), (0, padded - n), constant_values=1.0)
     k_first, k_retry = jax.random.split(key)
-    value = _proposal(a, *random_words(k_first, (padded,))[:3])
     rounds = jax.vmap(lambda r: jax.random.fold_in(k_retry, r))(jnp.arange(len(_GROUPS)))
-    sizes = [padded // group for group in _GROUPS]
-    pool = _pooled_words(rounds, sizes)
+    sizes = [padded] + [padded // group for group in _GROUPS]
+    pool = _pooled_words(jnp.concatenate([k_first[None], rounds]), sizes)
     ends = np.cumsum([0] + sizes)
+    value = _proposal(a, *(w[:padded] for w in pool))
     for r, group in enumerate(_GROUPS):
-        value = _retry([w[ends[r]:ends[r + 1]] for w in pool], a, value, group)
+        value = _retry([w[ends[r + 1]:ends[r + 2]] for w in pool], a, value, group)
 
     def more(state):
         value, r = state
@@ -259,16 +259,29 @@ def _transpose(A):
     return jnp.swapaxes(A, -1, -2)
 
 
+def bartlett_shapes(nu, dim: int):
+    """[..., dim] gamma shapes of Bartlett's diagonal: chi²(nu - dim + 1 + j) / 2 is
+    Gamma((nu - dim + 1 + j) / 2), coordinates in reverse order (see :func:`bartlett_factor`)."""
+    nu = jnp.asarray(nu, jnp.float32)
+    return 0.5 * (nu[..., None] - jnp.arange(dim - 1, -1, -1, dtype=jnp.float32))
+
+
+def bartlett_from(log_g, z):
+    """Bartlett's A from its draws: ``log_g [..., dim]`` log Gamma(:func:`bartlett_shapes`)
+    variates and ``z [..., dim, dim]`` standard normals (those above the diagonal are used)."""
+    dim = log_g.shape[-1]
+    diag = jnp.exp(0.5 * (jnp.log(2.0) + log_g))
+    return jnp.triu(z, 1) + diag[..., :, None] * jnp.eye(dim)
+
+
 def bartlett_factor(key, nu, dim: int):
     """Upper-triangular A with A Aᵀ ~ Wishart(nu, I_dim): Bartlett's decomposition with the
     order of the coordinates reversed, so diag j is sqrt(chi²(nu - dim + 1 + j)) and the
     entries above it are standard normals."""
     k_diag, k_off = jax.random.split(key)
     nu = jnp.asarray(nu, jnp.float32)
-    half_dof = 0.5 * (nu[..., None] - jnp.arange(dim - 1, -1, -1, dtype=jnp.float32))
-    diag = jnp.exp(0.5 * (jnp.log(2.0) + log_gamma(k_diag, half_dof)))
-    off = jnp.triu(normals(k_off, nu.shape + (dim, dim)), 1)
-    return off + diag[..., :, None] * jnp.eye(dim)
+    return bartlett_from(log_gamma(k_diag, bartlett_shapes(nu, dim)),
+                         normals(k_off, nu.shape + (dim, dim)))
 
 
 def inverse_wishart_factors(key, nu, Psi):
@@ -279,8 +292,13 @@ def inverse_wishart_factors(key, nu, Psi):
     so M = R⁻ᵀ A. A Gaussian log-density needs only M (Mahalanobis ‖Mᵀ(x-μ)‖², log det Σ⁻¹ =
     2 Σ_j log M_jj), Σ = M⁻ᵀ M⁻¹, and μ ~ N(m, Σ/κ) is m + M⁻ᵀ z / √κ.
     """
-    dim = Psi.shape[-1]
-    A = bartlett_factor(key, nu, dim)
+    return inverse_wishart_from(bartlett_factor(key, nu, Psi.shape[-1]), Psi)
+
+
+def inverse_wishart_from(A, Psi):
+    """:func:`inverse_wishart_factors` given Bartlett's A (:func:`bartlett_from`): callers that
+    draw many gamma variates at once draw A's with them (each sampler call is a separate
+    piece of the compiled program, seconds of XLA's time)."""
     R = _cholesky(jnp.asarray(Psi, jnp.float32))
     R_inv = _lower_inverse(R)
     A_inv = _transpose(_lower_inverse(_transpose(A)))

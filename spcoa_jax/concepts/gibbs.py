@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from kernels.samplers import (categorical, gaussian_information, tiny_matmul, tiny_matvec,
                               uniforms)
 from kernels.special import lgamma_positive
-from spcoa_jax.concepts.hyper import Hyper, Theta, counts, sample_theta
+from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta, counts, sample_theta
 from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, HyperValues, hyper_at,
                                            sample_hyper, values_of)
 from spcoa_jax.concepts.switch import (concept_words, init_switches, sample_background,
@@ -177,23 +177,31 @@ def resample_positions(key, x_hat, i, mu, M, x_sd: float):
     return gaussian_information(key, P_i + jnp.eye(D) / x_sd ** 2, h)
 
 
+def indifferent_theta(L: int, K: int, V: int, D: int, word_mask=None) -> tuple[Theta, jax.Array]:
+    """(Θ, M) that prefers nothing: uniform π, φ_l and W_l (over the vocabulary), every
+    position distribution N(0, I). A sweep from it draws every i_t (and, blocked, every C_t)
+    uniformly: the random start, without a draw of Θ (one fewer sampler in the compiled chain,
+    seconds of XLA's time)."""
+    log_W = jnp.full((L, V), -jnp.log(V if word_mask is None else jnp.sum(word_mask)))
+    if word_mask is not None:
+        log_W = jnp.where(word_mask, log_W, ABSENT_LOG_W)
+    eye = jnp.broadcast_to(jnp.eye(D, dtype=jnp.float32), (K, D, D))
+    theta = Theta(log_W=log_W, mu=jnp.zeros((K, D)), Sigma=eye,
+                  log_phi=jnp.full((L, K), -jnp.log(K)), log_pi=jnp.full(L, -jnp.log(L)))
+    return theta, eye
+
+
 def init_state(key, x, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
                words: SparseWords | None = None) -> GibbsState:
-    """A random start: C_t, i_t uniform over L and K (and each switch a fair coin), then Θ drawn
-    from its conditional (``word_mask [V]``: the vocabulary, when O's columns are padded)."""
-    k_C, k_i, k_theta = jax.random.split(key, 3)
+    """A random start: C_t uniform over L (and each switch a fair coin) and Θ indifferent
+    (:func:`indifferent_theta`), so that the first sweep's i_t are uniform over K
+    (``word_mask [V]``: the vocabulary, when O's columns are padded)."""
+    k_C, k_s = jax.random.split(key)
     N = x.shape[0]
     C = jax.random.randint(k_C, (N,), 0, hyper.L, dtype=jnp.int32)
-    i = jax.random.randint(k_i, (N,), 0, hyper.K, dtype=jnp.int32)
-    if chain.repeat:
-        k_theta, k_s = jax.random.split(k_theta)
-        s = init_switches(k_s, words.count, chain.repeat)
-    else:
-        s = None
-    values = values_of(hyper)
-    theta, M = _theta_given_indices(k_theta, x, _concept_table(O, words, s), C, i,
-                                    hyper_at(hyper, values, chain.prior), 1.0, word_mask)
-    return GibbsState(C, i, theta, x, M, s, values)
+    s = init_switches(k_s, words.count, chain.repeat) if chain.repeat else None
+    theta, M = indifferent_theta(hyper.L, hyper.K, O.shape[1], x.shape[1], word_mask)
+    return GibbsState(C, jnp.zeros(N, jnp.int32), theta, x, M, s, values_of(hyper))
 
 
 def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x: bool = False,

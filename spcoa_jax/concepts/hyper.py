@@ -10,8 +10,8 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import gammaln, logsumexp
 
-from kernels.samplers import (inverse_wishart_factors, log_gamma, normals, tiny_matmul,
-                              tiny_matvec)
+from kernels.samplers import (bartlett_from, bartlett_shapes, inverse_wishart_from, log_gamma,
+                              normals, tiny_matmul, tiny_matvec)
 
 
 class Hyper(NamedTuple):
@@ -155,9 +155,12 @@ def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = Tru
     V = c.n_lv.shape[-1] if words else 0
     D = c.sx_k.shape[-1]
     m_n, kappa_n, V_n, nu_n = niw_posterior(c, hyper)
-    k_gamma, k_iw, k_mu = jax.random.split(key, 3)
+    k_gamma, k_normal = jax.random.split(key)
+    # all gamma variates (W, φ, π, Bartlett's diagonal) from one call, all normals from another:
+    # each sampler call is a separate piece of the compiled program, seconds of XLA's time
     shapes = jnp.concatenate(([(hyper.beta0 + c.n_lv).reshape(-1)] if words else [])
-                             + [(hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l])
+                             + [(hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l,
+                                bartlett_shapes(nu_n, D).reshape(-1)])
     g = log_gamma(k_gamma, shapes)
     log_W = g[:L * V].reshape(L, V)
     if words and word_mask is None:
@@ -167,12 +170,14 @@ def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = Tru
         log_W = jnp.where(word_mask, log_W - logsumexp(log_W, axis=-1, keepdims=True),
                           ABSENT_LOG_W)
     log_phi = g[L * V:L * (V + K)].reshape(L, K)
-    log_pi = g[L * (V + K):]
-    M, M_inv = inverse_wishart_factors(k_iw, nu_n, V_n)
+    log_pi = g[L * (V + K):L * (V + K + 1)]
+    z = normals(k_normal, (K * D * (D + 1),))
+    A = bartlett_from(g[L * (V + K + 1):].reshape(K, D), z[:K * D * D].reshape(K, D, D))
+    M, M_inv = inverse_wishart_from(A, V_n)
     # Σ = M⁻ᵀ M⁻¹, and μ ~ N(m_n, Σ/κ_n) is m_n + M⁻ᵀ z / √κ_n
     M_inv_T = jnp.swapaxes(M_inv, -1, -2)
     Sigma = tiny_matmul(M_inv_T, M_inv)
-    mu = m_n + tiny_matvec(M_inv_T, normals(k_mu, (K, D))) / jnp.sqrt(kappa_n)[:, None]
+    mu = m_n + tiny_matvec(M_inv_T, z[K * D * D:].reshape(K, D)) / jnp.sqrt(kappa_n)[:, None]
     theta = Theta(log_W=log_W, mu=mu, Sigma=Sigma,
                   log_phi=log_phi - logsumexp(log_phi, axis=-1, keepdims=True),
                   log_pi=log_pi - logsumexp(log_pi))

@@ -72,9 +72,8 @@ def switch_concepts(key, C, i, s, index, count, width: int, V, hyper: Hyper, rep
     """
     L, K = hyper.L, hyper.K
     N, J = index.shape
-    k_C, k_s = jax.random.split(key)
-    gumbel_C = _gumbel(k_C, (N, L))
-    gumbel_s = _gumbel(k_s, (N, J, repeat + 1))
+    gumbel = _gumbel(key, (N, L + J * (repeat + 1)))   # one sampler call: one piece of program
+    gumbel_C, gumbel_s = gumbel[:, :L], gumbel[:, L:].reshape(N, J, repeat + 1)
     outcomes = jnp.arange(repeat + 1, dtype=jnp.float32)
     # log C(c, o) for every count c and outcome o (−inf where o > c, never drawn)
     c_all = outcomes[:, None]
@@ -108,21 +107,24 @@ def switch_concepts(key, C, i, s, index, count, width: int, V, hyper: Hyper, rep
         n_c = n_lw @ new                              # concept tokens of c_new, without t
         S1 = jnp.sum(n_lw)                            # concept tokens of every datum but t
         S0 = jnp.sum(m_v) - jnp.sum(cnt - s_t)        # background tokens of every datum but t
-        drawn = []
-        for j in range(J):
-            c = cnt[j]
+
+        def _switch(totals, word):  # one word's split, given the splits drawn before it
+            n_c, S1, S0 = totals
+            c, own_j, background_j, gumbel = word
             rest = jnp.maximum(c - outcomes, 0.0)
             lp = (log_binomial[c.astype(jnp.int32)]
                   + _rising(hyper.lambda_a + S1, outcomes) + _rising(hyper.lambda_b + S0, rest)
-                  + _rising(own[j] + hyper.beta0, outcomes) - _rising(n_c + V * hyper.beta0,
-                                                                      outcomes)
-                  + _rising(background[j] + hyper.beta_bg, rest)
+                  + _rising(own_j + hyper.beta0, outcomes) - _rising(n_c + V * hyper.beta0,
+                                                                     outcomes)
+                  + _rising(background_j + hyper.beta_bg, rest)
                   - _rising(S0 + V * hyper.beta_bg, rest))
-            o = jnp.argmax(lp + gumbel_s[t, j])
-            o = o.astype(jnp.float32)
-            n_c, S1, S0 = n_c + o, S1 + o, S0 + c - o
-            drawn.append(o)
-        s_new = jnp.stack(drawn).astype(s.dtype)
+            o = jnp.argmax(lp + gumbel).astype(jnp.float32)
+            return (n_c + o, S1 + o, S0 + c - o), o
+
+        # a rolled loop over the J words: unrolled, each copy of the log-gammas is seconds of
+        # compiling, and the loop's overhead is small beside a step over many chains
+        _, drawn = jax.lax.scan(_switch, (n_c, S1, S0), (cnt, own, background, gumbel_s[t]))
+        s_new = drawn.astype(s.dtype)
         rows = rows + s_new[:, None] * new
         for j in range(J):
             n_vl = jax.lax.dynamic_update_index_in_dim(n_vl, rows[j], idx[j], 0)
