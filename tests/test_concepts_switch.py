@@ -12,6 +12,7 @@ import pytest
 from scipy.special import gammaln
 
 from enumeration import assert_chains_match, partition_posterior
+from spcoa_jax.concepts.diagnostics import split_rhat
 from spcoa_jax.concepts.fit import fit
 from spcoa_jax.concepts.hyper import Hyper, counts, factor_terms, log_joint_collapsed
 from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, log_dirichlet_multinomial_grid,
@@ -40,8 +41,9 @@ def _switch_tables():
     return jnp.asarray(np.stack(tables))
 
 
-def _exact(prior):
-    """p(C, i | x, O) by enumeration of C, i and the switches, canonical labels."""
+def _joint_grid(prior):
+    """[C, i, s] the chains' score, log p(x, O, C, i, s) with Θ and the grids summed out, at
+    every assignment of the tiny problem (``states`` lists the C and i vectors)."""
     states = jnp.array(list(itertools.product(range(2), repeat=X.shape[0])))
     tables = _switch_tables()
 
@@ -51,22 +53,47 @@ def _exact(prior):
 
     grid = jax.jit(jax.vmap(jax.vmap(jax.vmap(lj, (None, None, 0)), (None, 0, None)),
                             (0, None, None)))(states, states, tables)
-    return partition_posterior(np.logaddexp.reduce(np.asarray(grid, np.float64), axis=-1),
-                               states)
+    return np.asarray(grid, np.float64), states
+
+
+def _exact(prior):
+    """p(C, i | x, O) by enumeration of C, i and the switches, canonical labels."""
+    grid, states = _joint_grid(prior)
+    return partition_posterior(np.logaddexp.reduce(grid, axis=-1), states)
 
 
 @pytest.fixture(scope="module")
 def switch_fit():
-    """The switch model with hyper-priors on β0 and V0: one compile for the tests below (the
-    sweep is the switch sampler's and the hyper-priors' steps together)."""
+    """The switch model with hyper-priors on β0 and V0, traced: one compile for the tests below
+    (the sweep is the switch sampler's and the hyper-priors' steps together)."""
     return fit(jax.random.key(11), X, O, TINY, chains=CHAINS, iterations=SWEEPS, words="switch",
-               sampler="collapsed", prior=PRIOR)
+               sampler="collapsed", prior=PRIOR, trace=True)
 
 
 @pytest.mark.slow
 def test_switch_chains_match_enumerated_posterior(switch_fit):
     # switches, β0 and V0 summed out of the enumeration
     assert_chains_match(switch_fit.state.C, switch_fit.state.i, _exact(PRIOR))
+
+
+def test_trace_ends_at_the_score_and_settles_at_its_posterior_mean(switch_fit):
+    trace = switch_fit.trace
+    assert trace.log_joint.shape == trace.concepts.shape == (CHAINS, SWEEPS)
+    # the last sweep's entry is the state the chain is scored and reported by
+    np.testing.assert_allclose(trace.log_joint[:, -1], switch_fit.log_joint, rtol=1e-6)
+    used = (np.asarray(switch_fit.state.C)[:, :, None] == np.arange(TINY.L)).any(1).sum(1)
+    np.testing.assert_array_equal(trace.concepts[:, -1], used)
+    # in the second half the chains sample the posterior (the test above), so each entry is the
+    # score of a posterior draw: the mean over chains matches the enumerated expectation within
+    # 4 standard errors of the chains' (independent) late means
+    grid, _ = _joint_grid(PRIOR)
+    expected = np.sum(np.exp(grid - np.logaddexp.reduce(grid, axis=None)) * grid)
+    late = np.asarray(trace.log_joint, np.float64)[:, SWEEPS // 2:]
+    means = late.mean(axis=1)
+    assert abs(means.mean() - expected) < 4 * means.std(ddof=1) / np.sqrt(CHAINS)
+    # and the chains, spread from random starts in the first sweeps, agree later: split-R̂ falls
+    early = np.asarray(trace.log_joint)[:, :4]
+    assert split_rhat(early, rank=True) > split_rhat(late, rank=True) > 1.0
 
 
 def test_switch_evidence_is_the_product_of_sequential_predictives():

@@ -37,6 +37,8 @@ def test_learn_from_explicit_files(tmp_path, capsys):
                         str(f / "s.txt"), *SHORT)
     assert code == 0 and result["units"] == "m" and result["extent_m"] == [5.2, 4.1]
     assert "ARI_C" not in result and "ARI_i" not in result and "PAR_name" not in result
+    # R̂ needs 8 sweeps at least: with 3 it is reported as NaN (documented), not as a number
+    assert all(result[k]["mean"] != result[k]["mean"] for k in ("rhat_log_joint", "rhat_concepts"))
     code, result = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
                         str(f / "s.txt"), "--labels", str(f / "l.txt"), "--names",
                         str(f / "n.txt"), *SHORT)

@@ -53,6 +53,8 @@ def _gibbs_options(p: argparse.ArgumentParser) -> None:
                    help="word model; 'switch' (the engine's default) needs --sampler collapsed")
     p.add_argument("--hyper-prior", action="store_true",
                    help="draw β0 and V0 from their hyper-priors every sweep")
+    p.add_argument("--trace", action="store_true",
+                   help="record each sweep's log joint and number of concepts (spcoa learn's R̂)")
 
 
 BENCHMARKS = {

@@ -80,7 +80,7 @@ def main(args: argparse.Namespace) -> int:
     scores, first = learn_seeds(teaching_of, args.seeds, spec, speech=args.words,
                                 segment_iterations=args.segment_iterations, chains=args.chains,
                                 iterations=args.iterations, anneal=args.anneal,
-                                select=args.select)
+                                select=args.select, trace=True)
     result = {"model": args.model, "words": args.words, "chains": args.chains,
               "seeds": args.seeds, "iterations": args.iterations,
               "data": args.data or args.positions or f"world:{args.world}", **report,

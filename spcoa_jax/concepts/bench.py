@@ -29,13 +29,14 @@ def synthetic(key, N: int, V: int, places: int = 8, words_per_utterance: int = 5
 def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, V: int = 200,
                      iterations: int = 20, repeats: int = 2, resample_x: bool = False,
                      sampler: str = "blocked", words: str = "all",
-                     hyper_prior: bool = False) -> dict:
+                     hyper_prior: bool = False, trace: bool = False) -> dict:
     """Chain-iterations per second of ``chains`` chains of ``iterations`` sweeps (best of
     ``repeats``) on :func:`synthetic` data of N utterances over V words, with L concepts and K
     position distributions; ``resample_x`` adds eq. 21's position draw to every sweep;
     ``sampler`` is how C_t is drawn (:data:`~spcoa_jax.concepts.gibbs.SAMPLERS`), ``words``
     the word model (``"switch"``: :mod:`~spcoa_jax.concepts.switch`), ``hyper_prior`` adds the
-    draws of β0 and V0 (:mod:`~spcoa_jax.concepts.hyperprior`)."""
+    draws of β0 and V0 (:mod:`~spcoa_jax.concepts.hyperprior`), ``trace`` each sweep's log
+    joint and number of concepts (what ``spcoa learn`` records for R̂)."""
     if words == "mi":
         raise SpcoaError("the benchmark runs one fit: words 'all' or 'switch'", key="words")
     if words == "switch" and sampler != "collapsed":
@@ -48,7 +49,7 @@ def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, 
         jax.block_until_ready(_fit_chains(keys, x, O, None, hyper, iterations, 0,
                                           resample_x, X_SD, sampler,
                                           HyperPrior() if hyper_prior else FIXED,
-                                          words == "switch"))
+                                          words == "switch", trace))
 
     t0 = time.perf_counter()
     run_once()
@@ -61,5 +62,5 @@ def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, 
     return {"chain_iterations_per_s": chains * iterations / best,
             "seconds": best, "cpu_seconds": cpu, "compile_and_first_run_s": compile_s,
             "resample_x": resample_x, "sampler": sampler, "words": words,
-            "hyper_prior": hyper_prior, "chains": chains,
+            "hyper_prior": hyper_prior, "trace": trace, "chains": chains,
             "iterations": iterations, "N": N, "L": L, "K": K, "V": V}

@@ -8,12 +8,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.gibbs import (SAMPLERS, X_SD, Chain, GibbsState, run_chain,
-                                      sparse_words, words_bucket)
+from spcoa_jax.concepts.gibbs import (SAMPLERS, X_SD, Chain, GibbsState, Trace,
+                                      log_joint_state, run_chain, sparse_words, words_bucket)
 from spcoa_jax.concepts.hyper import Hyper
-from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior, log_joint_marginal
+from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
 from spcoa_jax.concepts.likelihood import log_likelihood
-from spcoa_jax.concepts.switch import concept_words, log_switch_evidence, max_repeat
+from spcoa_jax.concepts.switch import max_repeat
 from spcoa_jax.concepts.words import mi_word_weights
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.rows import run_rows
@@ -31,6 +31,7 @@ class FitResult(NamedTuple):
     mutual_information: jax.Array  # [chains] I(word; concept) of the chain's word counts
     selected: int
     word_weights: jax.Array     # [V] weights the words' counts were fitted with (1 = as heard)
+    trace: Trace | None = None  # [chains, iterations] per sweep (``fit(trace=True)``)
 
 
 def word_concept_mutual_information(O, C, L: int):
@@ -63,28 +64,23 @@ def vocabulary_bucket(V: int) -> int:
 
 def _chain(key, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
            resample_x: bool, x_sd: float, chain: Chain):
-    """One chain's final state and its three selection scores."""
-    s = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, chain)
-    if chain.repeat:  # the concept words' counts, and what the background and switches add
-        concept = concept_words(sparse_words(O, chain.words_per_utterance).index, s.s, O.shape[1])
-        lj = (log_joint_marginal(s.x, concept, s.C, s.i, hyper, chain.prior, word_mask,
-                                 chain.max_count)
-              + log_switch_evidence(O, concept, hyper, word_mask))
-    else:
-        lj = log_joint_marginal(s.x, O, s.C, s.i, hyper, chain.prior, word_mask,
-                                chain.max_count)
+    """One chain's final state, its three selection scores, and its trace (or None)."""
+    s, trace = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, chain)
+    words = sparse_words(O, chain.words_per_utterance) if chain.repeat else None
+    lj = log_joint_state(s, O, hyper, word_mask, chain, words)
     if resample_x:
         lj = lj + log_position_prior(s.x, x, x_sd)
-    return s, lj, log_likelihood(s.theta, s.x, O), word_concept_mutual_information(O, s.C, hyper.L)
+    return (s, lj, log_likelihood(s.theta, s.x, O),
+            word_concept_mutual_information(O, s.C, hyper.L), trace)
 
 
 def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: int,
                 resample_x: bool, x_sd: float, sampler: str, prior: HyperPrior = FIXED,
-                switch: bool = False):
+                switch: bool = False, trace: bool = False):
     """:func:`_chain` for every key, spread over the devices."""
     chain = Chain(sampler, words_bucket(O) if sampler == "collapsed" else 0, prior,
                   max_repeat(O) if switch else 0,
-                  count_bucket(O) if prior != FIXED else 0)
+                  count_bucket(O) if prior != FIXED else 0, trace)
     return run_rows(_chain, keys, chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
                     hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
                     x_sd=x_sd, chain=chain)
@@ -106,7 +102,8 @@ def chain_keys(key, chains: int):
 
 def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
         anneal: int = 0, select: str = "joint", words: str = "all", resample_x: bool = False,
-        x_sd: float = X_SD, sampler: str = "blocked", prior: HyperPrior = FIXED) -> FitResult:
+        x_sd: float = X_SD, sampler: str = "blocked", prior: HyperPrior = FIXED,
+        trace: bool = False) -> FitResult:
     """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
     of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
     mutual information. ``sampler`` draws C_t ``"collapsed"`` (W, φ, π integrated out) or
@@ -115,7 +112,8 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     ``words="switch"`` is the background-switch word model (:mod:`~spcoa_jax.concepts.switch`;
     collapsed sampler, whole counts). ``prior`` puts hyper-priors on β0, V0, α, γ
     (:mod:`~spcoa_jax.concepts.hyperprior`; the default, ``FIXED``, keeps ``hyper``'s values),
-    and the chains are then scored with them averaged over their grids.
+    and the chains are then scored with them averaged over their grids. ``trace`` records each
+    chain's log joint and number of concepts after every sweep (``FitResult.trace``).
 
     ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
     each word by its mutual information with the selected chain's position clusters
@@ -157,15 +155,15 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
         place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), in_vocabulary,
                             hyper, iterations, anneal, resample_x, x_sd, sampler, prior)
         weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
-    state, lj, ll, mi = _fit_chains(chain_keys(key, chains), x, O * weights, in_vocabulary, hyper,
-                                    iterations, anneal, resample_x, x_sd, sampler, prior,
-                                    words == "switch")
+    state, lj, ll, mi, traced = _fit_chains(chain_keys(key, chains), x, O * weights,
+                                            in_vocabulary, hyper, iterations, anneal, resample_x,
+                                            x_sd, sampler, prior, words == "switch", trace)
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
     theta = state.theta
     theta = theta._replace(log_W=theta.log_W[..., :V],
                            log_W0=None if theta.log_W0 is None else theta.log_W0[..., :V])
     state = state._replace(theta=theta)
-    return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights[:V])
+    return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights[:V], traced)
 
 
 def _check_word_model(O, words: str, sampler: str, prior: HyperPrior) -> None:

@@ -33,9 +33,9 @@ from kernels.samplers import (categorical, gaussian_information, tiny_matmul, ti
 from kernels.special import lgamma_positive
 from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta, counts, sample_theta
 from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, HyperValues, hyper_at,
-                                           sample_hyper, values_of)
-from spcoa_jax.concepts.switch import (concept_words, init_switches, sample_background,
-                                       switch_concepts)
+                                           log_joint_marginal, sample_hyper, values_of)
+from spcoa_jax.concepts.switch import (concept_words, init_switches, log_switch_evidence,
+                                       sample_background, switch_concepts)
 
 SAMPLERS = ("blocked", "collapsed")
 X_SD = 0.1
@@ -152,13 +152,34 @@ class Chain(NamedTuple):
     hyper-priors. ``repeat`` > 0 selects the background-switch word model
     (:mod:`~spcoa_jax.concepts.switch`; the collapsed sampler only), with that many tokens of
     one word in one utterance at most; ``max_count`` bounds every count (the hyper-priors'
-    histograms)."""
+    histograms); ``trace`` records every sweep's :class:`Trace`."""
 
     sampler: str = "blocked"
     words_per_utterance: int = 8
     prior: HyperPrior = FIXED
     repeat: int = 0
     max_count: int = 0
+    trace: bool = False
+
+
+class Trace(NamedTuple):
+    """Per sweep of one chain: what the label-invariant diagnostics read (split-R̂ across
+    chains: :func:`~spcoa_jax.concepts.diagnostics.split_rhat`)."""
+
+    log_joint: jax.Array  # [iterations] :func:`log_joint_state` after each sweep
+    concepts: jax.Array   # [iterations] concepts holding at least one datum
+
+
+def log_joint_state(state: GibbsState, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
+                    words: SparseWords | None = None):
+    """log p(x, O, C, i (, s) | h) of the state's indices with Θ integrated out, each hyper-
+    parameter of ``chain.prior`` averaged over its grid: the score chains are selected by."""
+    concept = _concept_table(O, words, state.s)
+    lj = log_joint_marginal(state.x, concept, state.C, state.i, hyper, chain.prior, word_mask,
+                            chain.max_count)
+    if chain.repeat:  # what the background and the switches add
+        lj = lj + log_switch_evidence(O, concept, hyper, word_mask)
+    return lj
 
 
 def _concept_table(O, words: SparseWords | None, s):
@@ -230,14 +251,14 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
     else:
         C = collapsed_concepts(k_C, state.C, i, O, words, h, word_power, word_mask)
     values = state.h
+    c = counts(state.x, _concept_table(O, words, s), C, i, hyper.L, hyper.K)
     if chain.prior != FIXED:
         k_theta, k_h = jax.random.split(k_theta)
-        c = counts(state.x, _concept_table(O, words, s), C, i, hyper.L, hyper.K)
         values = sample_hyper(k_h, c, h, values, chain.prior, word_mask, chain.max_count)
         h = hyper_at(hyper, values, chain.prior)
     # the collapsed sweep never reads W: it is drawn once, by run_chain
-    theta, M = _theta_given_indices(k_theta, state.x, _concept_table(O, words, s), C, i, h,
-                                    word_power, word_mask, words=words is None)
+    theta, M = sample_theta(k_theta, c._replace(n_lv=word_power * c.n_lv), h, word_mask,
+                            words is None)
     if words is not None:
         theta = theta._replace(log_W=state.theta.log_W)
     positions = (resample_positions(k_x, x, i, theta.mu, M, x_sd) if resample_x else state.x)
@@ -246,13 +267,14 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
 
 def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
               resample_x: bool = False, x_sd: float = X_SD, word_mask=None,
-              chain: Chain = Chain()) -> GibbsState:
+              chain: Chain = Chain()) -> tuple[GibbsState, Trace | None]:
     """A random start followed by ``iterations`` sweeps; the first ``anneal`` of them raise the
     words' likelihood to a power rising linearly to 1, so the early sweeps organise the
     concepts around positions before the phrase words can lock them in. ``chain`` says how
     (:class:`Chain`); the collapsed sampler reads each O_t's ``words_per_utterance`` (J)
     largest entries, so J must be at least the most distinct words of an utterance
-    (:func:`words_bucket`)."""
+    (:func:`words_bucket`). Returns the final state and, with ``chain.trace``, its
+    :class:`Trace` (else None)."""
     k_init, k_run = jax.random.split(key)
     words = (sparse_words(O, chain.words_per_utterance) if chain.sampler == "collapsed"
              else None)
@@ -260,10 +282,14 @@ def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
     power = jnp.minimum(1.0, (jnp.arange(iterations, dtype=jnp.float32) + 1.0) / max(anneal, 1))
 
     def _step(s, j):
-        return sweep(jax.random.fold_in(k_run, j), s, x, O, hyper, power[j], resample_x,
-                     x_sd, word_mask, words, chain), None
+        s = sweep(jax.random.fold_in(k_run, j), s, x, O, hyper, power[j], resample_x, x_sd,
+                  word_mask, words, chain)
+        if not chain.trace:
+            return s, None
+        used = jnp.sum(jnp.zeros(hyper.L, jnp.int32).at[s.C].set(1))
+        return s, Trace(log_joint_state(s, O, hyper, word_mask, chain, words), used)
 
-    state, _ = jax.lax.scan(_step, state, jnp.arange(iterations))
+    state, trace = jax.lax.scan(_step, state, jnp.arange(iterations))
     if chain.sampler == "collapsed":  # its sweeps leave W as drawn at the start: draw it given C, i
         k_W = jax.random.fold_in(k_run, iterations)
         h = hyper_at(hyper, state.h, chain.prior)
@@ -275,4 +301,4 @@ def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
                                                    True if word_mask is None else word_mask)
             theta = theta._replace(log_W0=log_W0, log_lambda=log_lambda)
         state = state._replace(theta=theta, precision=M)
-    return state
+    return state, trace

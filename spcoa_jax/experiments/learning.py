@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from spcoa_jax.concepts.diagnostics import coclustering_agreement, selection_gap
+from spcoa_jax.concepts.diagnostics import coclustering_agreement, selection_gap, split_rhat
 from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, concepts_used, fit, selected_state
 from spcoa_jax.concepts.gibbs import GibbsState
@@ -49,15 +49,15 @@ def model_spec(model: str, hyper: Hyper, *, words: str = "switch", sampler: str 
 
 
 def fit_model(key, x, O, spec: ModelSpec, *, chains: int, iterations: int, anneal: int = 0,
-              select: str = "joint") -> FitResult:
+              select: str = "joint", trace: bool = False) -> FitResult:
     """Fit ``spec`` (:func:`model_spec`) to positions x [N, 2] and counts O [N, V]; the DPM
-    sees O alone and has no ``anneal``."""
+    sees O alone and has no ``anneal``. ``trace``: record the chains' traces (R̂)."""
     if not spec.positions:
         return fit_dpm(key, O, spec.hyper, chains=chains, iterations=iterations, select=select,
-                       sampler=spec.sampler, words=spec.words, prior=spec.prior)
+                       sampler=spec.sampler, words=spec.words, prior=spec.prior, trace=trace)
     return fit(key, jnp.asarray(x), O, spec.hyper, chains=chains, iterations=iterations,
                anneal=anneal, select=select, words=spec.words, sampler=spec.sampler,
-               prior=spec.prior)
+               prior=spec.prior, trace=trace)
 
 
 class SeedLearned(NamedTuple):
@@ -69,14 +69,17 @@ class SeedLearned(NamedTuple):
 
 
 DIAGNOSTICS = ("log_joint", "selection_gap", "agreement_selected", "agreement_pairwise",
-               "concepts_spread")
+               "concepts_spread", "rhat_log_joint", "rhat_concepts")
 """Per seed, label-invariant diagnostics of the chains (``spcoa learn`` reports their mean)."""
 
 
 def chain_diagnostics(r: FitResult) -> dict[str, float]:
     """The selected chain's log joint and its lead over the best other chain, the mean ARI of
-    the selected chain's concepts against the other chains' and among all chains, and the sd of
-    the number of concepts over chains (all the same where the chains found one mode)."""
+    the selected chain's concepts against the other chains' and among all chains, the sd of
+    the number of concepts over chains (all the same where the chains found one mode), and the
+    rank-normalised split-R̂ of the log joint and of the number of concepts over the second half
+    of the sweeps (NaN without a trace of at least 8 sweeps or with one chain; inf where chains
+    stay at different constant values)."""
     C = np.asarray(r.state.C)
     L = r.state.theta.log_pi.shape[-1]
     agreement = coclustering_agreement(C, r.selected, L)
@@ -85,7 +88,16 @@ def chain_diagnostics(r: FitResult) -> dict[str, float]:
             "selection_gap": selection_gap(r.log_joint, r.selected),
             "agreement_selected": float(agreement.selected),
             "agreement_pairwise": float(agreement.pairwise),
-            "concepts_spread": float(np.std(used))}
+            "concepts_spread": float(np.std(used)),
+            "rhat_log_joint": _rhat(None if r.trace is None else r.trace.log_joint),
+            "rhat_concepts": _rhat(None if r.trace is None else r.trace.concepts)}
+
+
+def _rhat(trace) -> float:
+    """Split-R̂ (rank-normalised) of the second half of a trace [chains, iterations]."""
+    if trace is None or trace.shape[0] < 2 or trace.shape[1] < 8:
+        return float("nan")
+    return split_rhat(np.asarray(trace)[:, trace.shape[1] // 2:], rank=True)
 
 
 def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelSpec, *,
