@@ -15,7 +15,8 @@ from kernels.samplers import (bartlett_from, bartlett_shapes, inverse_wishart_fr
 
 
 class Hyper(NamedTuple):
-    """h = {α, γ, β0, m0, κ0, V0, ν0} and the weak-limit sizes L, K (paper §IV-A, in metres).
+    """h = {α, γ, β0, m0, κ0, V0, ν0} and the weak-limit sizes L, K (paper §IV-A, in metres), and
+    the background-switch word model's β_bg, a, b (read only under ``words="switch"``).
 
     Plain Python numbers and tuples, so a Hyper is hashable and can be a static argument.
     """
