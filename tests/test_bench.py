@@ -25,3 +25,18 @@ def test_bench_mcl(capsys):
                 "device"):
         assert key in out
     assert out["particles"] == 64 and out["beam_evals_per_s"] > 0
+
+
+def test_bench_segment_on_a_lattice_folder(capsys, step30_path):
+    # the dev folder of real Julius lattices, as `spcoa segment --lattices` reads it
+    folder = step30_path / "fst_gmm"
+    out = _bench(capsys, "segment", "--lattices", str(folder), "--iterations", "2")
+    assert out["lattices"] == str(folder) and out["utterances"] == 30
+    assert out["iterations"] == 2 and out["utterance_iterations_per_s"] > 0
+    assert out["arcs_mean"] > out["nodes_mean"] > 10   # real lattices: ~95 nodes, ~205 arcs
+
+
+def test_bench_segment_refuses_a_corpus_size_with_a_folder(capsys, step30_path):
+    code = main(["bench", "segment", "--lattices", str(step30_path / "fst_gmm"), "--utterances",
+                 "9"])
+    assert code == 2 and "not both" in capsys.readouterr().err

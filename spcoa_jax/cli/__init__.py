@@ -18,7 +18,7 @@ COMMANDS = {
     "localize": ("spcoa_jax.cli.localize", "Monte Carlo localization and fixed-lag smoothing"),
     "calibrate": ("spcoa_jax.cli.calibrate", "fit sensor and motion parameters to a stream"),
     "segment": ("spcoa_jax.cli.segment", "unsupervised word discovery and PAR"),
-    "learn": ("spcoa_jax.cli.learn", "learn spatial concepts (blocked Gibbs)"),
+    "learn": ("spcoa_jax.cli.learn", "learn spatial concepts (Gibbs over many chains)"),
     "run": ("spcoa_jax.cli.run", "config-driven multi-trial sweeps"),
     "plot": ("spcoa_jax.cli.plot", "the paper's figures from a result folder"),
     "bench": ("spcoa_jax.cli.bench", "benchmarks that print one JSON line"),

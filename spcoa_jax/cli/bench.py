@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+from pathlib import Path
 
 import jax
 
@@ -31,8 +32,12 @@ def _mcl_options(p: argparse.ArgumentParser) -> None:
 
 def _segment_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=100)
-    p.add_argument("--utterances", type=int, default=90,
-                   help="corpus size: SIGVerseV2's 90 sentences repeated, each copy recognized afresh")
+    p.add_argument("--utterances", type=int, default=None,
+                   help="corpus size: SIGVerseV2's 90 sentences repeated, each copy recognized "
+                        "afresh (default 90)")
+    p.add_argument("--lattices", type=Path, default=None,
+                   help="time a folder of real lattices instead (NNN.txt / NNN.fst, isyms.txt, "
+                        "fstlist.txt; as spcoa segment --lattices reads it)")
     p.add_argument("--beam", type=float, default=None, help="candidate-word beam (default: gibbs's)")
     p.add_argument("--type-moves", type=int, default=0, help="type-based proposals after each sweep")
 

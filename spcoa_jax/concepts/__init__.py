@@ -1,5 +1,5 @@
-"""Spatial concepts (paper §III-A/C/D): Θ, the blocked Gibbs sweep over many chains, the DPM
-baseline, and p(O_t | x_t, Θ) for concept-aided localization."""
+"""Spatial concepts (paper §III-A/C/D): Θ, the Gibbs sweeps (blocked or collapsed) over many
+chains, the DPM baseline, and p(O_t | x_t, Θ) for concept-aided localization."""
 
 # Imported at once, not on first use (spcoa_jax._exports): ``fit`` names a function and a
 # submodule, and a lazy lookup would find the submodule the import system bound here.

@@ -2,7 +2,7 @@
 
 stream → MCL with fixed-lag smoothing → teaching positions x_{T_o};
 sentences → simulated recognizer → segmentation (lattice | nbest1 | bos) → O_{T_o};
-(x, O) → blocked Gibbs (SpCoA) or the words-only DPM → Θ, C_t, i_t → ARI, PAR;
+(x, O) → Gibbs chains (SpCoA) or the words-only DPM → Θ, C_t, i_t → ARI, PAR;
 the held-out test utterances → recognizer → the learned words → concept-aided MCL (global
 start) against plain MCL → e_t, EAR.
 

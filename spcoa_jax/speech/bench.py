@@ -1,13 +1,17 @@
-"""Utterance-iterations per second of the ``lattice`` word discovery on simulated lattices."""
+"""Utterance-iterations per second of the ``lattice`` word discovery, on simulated lattices or
+on a folder of real ones."""
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
 
 from spcoa_jax.data import sigverse_v2
+from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech.lattice_folder import read_lattice_folder
 from spcoa_jax.speech.recognizer import recognize
 from spcoa_jax.speech.segment import gibbs
 from spcoa_jax.speech.syllables import kana_to_syllables
@@ -27,14 +31,23 @@ def simulated_corpus(key, n: int):
             for lat in recognize(jax.random.fold_in(key, c) if c else key, sentences[lo:lo + _CHUNK]).lattices]
 
 
-def segment_throughput(iterations: int = 100, utterances: int = 90, beam: float | None = None,
-                       type_moves: int = 0) -> dict:
+def segment_throughput(iterations: int = 100, utterances: int | None = None,
+                       beam: float | None = None, type_moves: int = 0,
+                       lattices: Path | None = None) -> dict:
     """Utterance-iterations per second of ``iterations`` sweeps of ``gibbs`` over a
-    :func:`simulated_corpus` of ``utterances`` (``beam``: the candidate-word beam, None for
-    ``gibbs``'s; ``type_moves``: type-based proposals after each sweep). The whole ``gibbs``
-    call is timed (candidate enumeration and the final decoding included), the recognizer is
+    :func:`simulated_corpus` of ``utterances`` (default 90), or over the lattice folder
+    ``lattices`` (:func:`~spcoa_jax.speech.lattice_folder.read_lattice_folder`, as ``spcoa segment
+    --lattices`` reads it). ``beam``: the candidate-word beam, None for ``gibbs``'s;
+    ``type_moves``: type-based proposals after each sweep. The whole ``gibbs`` call is timed
+    (candidate enumeration and the final decoding included); the recognizer and the reading are
     not."""
-    lats = simulated_corpus(jax.random.key(0), utterances)
+    if lattices is not None and utterances is not None:
+        raise SpcoaError("give --utterances (simulated lattices) or --lattices (a folder), not "
+                         "both", key="utterances")
+    if lattices is None:
+        lats = simulated_corpus(jax.random.key(0), 90 if utterances is None else utterances)
+    else:
+        lats = read_lattice_folder(lattices).lattices
     options = {} if beam is None else {"beam": beam}
     if type_moves:
         options["type_moves"] = type_moves
@@ -42,7 +55,8 @@ def segment_throughput(iterations: int = 100, utterances: int = 90, beam: float 
     t, cpu = time.perf_counter(), time.process_time()
     gibbs(jax.random.key(2), lats, iterations, **options)
     seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
-    return {"utterances": len(lats), "iterations": iterations, **options,
+    return {"lattices": "simulated SIGVerseV2" if lattices is None else str(lattices),
+            "utterances": len(lats), "iterations": iterations, **options,
             "utterance_iterations_per_s": len(lats) * iterations / seconds,
             "seconds": seconds,
             # the CPU time too: on a shared machine the wall clock also counts other processes
