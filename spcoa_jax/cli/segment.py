@@ -9,6 +9,7 @@ from pathlib import Path
 from spcoa_jax.experiments.results import mean_std
 from spcoa_jax.speech.discovery import discover, recognized, taught
 from spcoa_jax.speech.lattice_folder import FORMATS, corpus_report, read_lattice_folder
+from spcoa_jax.speech.lattice_stats import beside_simulator
 from spcoa_jax.speech.segment import METHODS
 from spcoa_jax.world.scenario import make_trial
 from spcoa_jax.world.spcodataset import UNITS, load_spcodataset, position_report
@@ -33,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed-offset", type=int, default=0, help="first seed (tuning on seeds apart from reported ones)")
     p.add_argument("--noise", type=float, default=1.0, help="recognizer noise level (1 = Julius-like)")
     p.add_argument("--out", type=Path, help="folder for the segmentations (seed_S.txt)")
+    p.add_argument("--stats", action="store_true",
+                   help="print the lattices' statistics instead of segmenting: the corpus's own "
+                        "(--lattices) and the simulated recognizer's of the same reference")
     p.add_argument("--json", action="store_true", help="print one JSON line")
 
 
@@ -55,6 +59,11 @@ def _spoken(args):
 
 def main(args: argparse.Namespace) -> int:
     spoken_of, report = _spoken(args)
+    if args.stats:
+        stats = beside_simulator(spoken_of(args.seed_offset), args.seed_offset, args.noise)
+        print(json.dumps({"stats": stats, "noise": args.noise,
+                          "seed": args.seed_offset, **report}))
+        return 0
     per_seed, n_names = discover(spoken_of, args.method, args.seeds, seed_offset=args.seed_offset,
                                  iterations=args.iterations, type_moves=args.type_moves,
                                  noise=args.noise, out=args.out)

@@ -65,6 +65,26 @@ def name_scores(names, words) -> np.ndarray:
     return best
 
 
+def spoken_syllables(spoken: Spoken) -> list | None:
+    """Each utterance's reference as one syllable string (None without a reference)."""
+    if spoken.reference is None:
+        return None
+    return [[s for w in ws for s in w] for ws in spoken.reference]
+
+
+def seed_keys(seed: int):
+    """(recognizer key, segmenter key) of seed s: ``fold_in(key(0), s)`` split in two."""
+    return jax.random.split(jax.random.fold_in(jax.random.key(0), seed))
+
+
+def heard(key, spoken: Spoken, noise: float = 1.0) -> list:
+    """The lattices word discovery runs on: the spoken corpus's own, or its reference recognized
+    with ``channel(noise)``."""
+    if spoken.lattices is not None:
+        return spoken.lattices
+    return recognize(key, spoken_syllables(spoken), channel(noise)).lattices
+
+
 def discover(spoken_of: Callable[[int], Spoken], method: str = "lattice", seeds: int = 1, *,
              seed_offset: int = 0, iterations: int = 100, type_moves: int = 0,
              noise: float = 1.0, out: Path | None = None) -> tuple[dict[str, list], int | None]:
@@ -77,14 +97,11 @@ def discover(spoken_of: Callable[[int], Spoken], method: str = "lattice", seeds:
     (None without names)."""
     per_seed: dict[str, list] = {"PAR_sentence": [], "PAR_name": [], "names_found": [],
                                  "words_per_utterance": []}
-    n_names, root = None, jax.random.key(0)
+    n_names = None
     for seed in range(seed_offset, seed_offset + seeds):
-        k_rec, k_seg = jax.random.split(jax.random.fold_in(root, seed))
+        k_rec, k_seg = seed_keys(seed)
         spoken = spoken_of(seed)
-        lattices = spoken.lattices
-        if lattices is None:
-            syllables = [[s for w in ws for s in w] for ws in spoken.reference]
-            lattices = recognize(k_rec, syllables, channel(noise)).lattices
+        lattices = heard(k_rec, spoken, noise)
         options = {"type_moves": type_moves} if method != "bos" else {}
         seg = segment(k_seg, lattices, method=method, iterations=iterations, **options)
         per_seed["words_per_utterance"].append(float(np.mean([len(ws) for ws in seg.words])))
