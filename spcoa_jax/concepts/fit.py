@@ -9,7 +9,8 @@ import jax
 import jax.numpy as jnp
 
 from spcoa_jax.concepts.gibbs import (SAMPLERS, X_SD, Chain, GibbsState, Trace,
-                                      log_joint_state, run_chain, sparse_words, words_bucket)
+                                      concepts_holding, log_joint_state, run_chain, sparse_words,
+                                      words_bucket)
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
 from spcoa_jax.concepts.likelihood import log_likelihood
@@ -185,7 +186,7 @@ def selected_state(result: FitResult) -> GibbsState:
 
 
 def concepts_used(C, L: int):
-    """Number of concepts holding at least one datum."""
-    return int(jnp.sum(jnp.bincount(jnp.asarray(C), length=L) > 0))
+    """Number of concepts holding at least one datum (one chain's C)."""
+    return int(concepts_holding(jnp.asarray(C), L))
 
 

@@ -182,6 +182,11 @@ def log_joint_state(state: GibbsState, O, hyper: Hyper, word_mask=None, chain: C
     return lj
 
 
+def concepts_holding(C, L: int):
+    """Number of concepts holding at least one datum, for C [..., N] (batched over chains)."""
+    return jnp.sum(jnp.any(jax.nn.one_hot(C, L, dtype=jnp.bool_), axis=-2), axis=-1)
+
+
 def _concept_table(O, words: SparseWords | None, s):
     """The word counts the concepts' W_l are drawn from: O, or its concept tokens."""
     return O if s is None else concept_words(words.index, s, O.shape[1])
@@ -286,8 +291,8 @@ def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
                   word_mask, words, chain)
         if not chain.trace:
             return s, None
-        used = jnp.sum(jnp.zeros(hyper.L, jnp.int32).at[s.C].set(1))
-        return s, Trace(log_joint_state(s, O, hyper, word_mask, chain, words), used)
+        return s, Trace(log_joint_state(s, O, hyper, word_mask, chain, words),
+                        concepts_holding(s.C, hyper.L))
 
     state, trace = jax.lax.scan(_step, state, jnp.arange(iterations))
     if chain.sampler == "collapsed":  # its sweeps leave W as drawn at the start: draw it given C, i

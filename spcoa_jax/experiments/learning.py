@@ -12,7 +12,7 @@ import numpy as np
 from spcoa_jax.concepts.diagnostics import coclustering_agreement, selection_gap, split_rhat
 from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, concepts_used, fit, selected_state
-from spcoa_jax.concepts.gibbs import GibbsState
+from spcoa_jax.concepts.gibbs import GibbsState, concepts_holding
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
 from spcoa_jax.experiments.teaching import Teaching, ari_against, place_name_par
@@ -83,7 +83,7 @@ def chain_diagnostics(r: FitResult) -> dict[str, float]:
     C = np.asarray(r.state.C)
     L = r.state.theta.log_pi.shape[-1]
     agreement = coclustering_agreement(C, r.selected, L)
-    used = [concepts_used(c, L) for c in C]
+    used = np.asarray(concepts_holding(jnp.asarray(C), L))  # per chain
     return {"log_joint": float(r.log_joint[r.selected]),
             "selection_gap": selection_gap(r.log_joint, r.selected),
             "agreement_selected": float(agreement.selected),
