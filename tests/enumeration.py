@@ -11,13 +11,14 @@ def canonical(labels):
     return tuple(first.setdefault(v, len(first)) for v in labels)
 
 
-def partition_posterior(log_p, states) -> dict:
-    """{(C, i) canonical: probability} from log p [len(states), len(states)] over every (C, i)."""
+def partition_posterior(log_p, states, positions=None) -> dict:
+    """{(C, i) canonical: probability} from log p [len(states), len(positions)] over every
+    (C, i): C among ``states``, i among ``positions`` (default: the same list)."""
     log_p = np.asarray(log_p, np.float64)
     p = np.exp(log_p - np.logaddexp.reduce(log_p.ravel()))
     exact = {}
     for a, C in enumerate(np.asarray(states)):
-        for b, i in enumerate(np.asarray(states)):
+        for b, i in enumerate(np.asarray(states if positions is None else positions)):
             key = (canonical(C), canonical(i))
             exact[key] = exact.get(key, 0.0) + p[a, b]
     return exact

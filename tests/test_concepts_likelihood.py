@@ -106,6 +106,24 @@ def test_best_word_and_data_likelihood():
                                    for o, p in zip(O, xy)), rtol=1e-4)
 
 
+def test_a_prior_draw_float32_cannot_factorise_counts_for_nothing():
+    # an empty distribution's Σ from the NIW prior can be this ill-conditioned; its NaN must not
+    # reach the sums over k (it once made a seed's best word wrong at every place)
+    theta = _theta(1)
+    wild = jnp.array([[3e8, 3e8], [3e8, 3e8 + 1.0]], jnp.float32)
+    assert np.isnan(np.asarray(jnp.linalg.cholesky(wild))).any()
+    broken = theta._replace(Sigma=theta.Sigma.at[2].set(wild))
+    xy = jnp.array([[0.3, 0.2], [-1.0, 1.0]])
+    log_n = np.asarray(likelihood.log_gaussian(broken, xy))
+    assert np.all(log_n[:, 2] == -np.inf)
+    np.testing.assert_allclose(log_n[:, [0, 1, 3]],
+                               np.asarray(likelihood.log_gaussian(theta, xy))[:, [0, 1, 3]])
+    assert np.all(np.isfinite(np.asarray(likelihood.log_position_given_concept(broken, xy))))
+    assert np.array_equal(best_word(broken, xy),
+                          best_word(theta._replace(log_phi=theta.log_phi.at[:, 2].set(-jnp.inf)),
+                                    xy))
+
+
 def test_mi_word_weights():
     i = jnp.array([0, 0, 1, 1, 2, 2])
     O = jnp.array([[1, 1, 0, 0], [1, 1, 0, 0], [0, 1, 1, 0], [0, 1, 1, 0], [0, 1, 1, 0],

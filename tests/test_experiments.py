@@ -176,13 +176,22 @@ def test_summary_matches_numpy():
     assert f"{v.mean():.3f} ± {v.std():.3f} (n=5)" in table and table.count("\n| ") == 5  # header, rule, 3 rows
 
 
-def test_progress_bar_counts():
-    out = io.StringIO()
-    p = Progress(4, 1, stream=out, width=8)
-    p.advance(1, "a")
-    p.advance(2, "b")
+def test_progress_bar_counts_each_kind_of_work_at_its_own_cost():
+    out, now = io.StringIO(), [0.0]
+    p = Progress({"fits": 4, "runs": 3}, {"fits": 1}, stream=out, width=8, clock=lambda: now[0])
+    now[0] = 10.0
+    p.advance("fits", 1, "a")             # 10 s a fit (the wall time since the start)
+    assert p.eta() == (20.0, True)        # two fits left; the runs not measured yet: a bound
+    assert "fits 2/4, runs 0/3" in out.getvalue() and "ETA ≥   20s" in out.getvalue()
+    now[0] = 30.0
+    p.advance("fits", 2, "b")
+    now[0] = 100.0
+    p.advance("runs", 1, "c", seconds=60.0)   # 60 s a run, as measured by the caller
+    assert p.eta() == (120.0, False)      # two runs left, no fits: not 2 units at a fit's cost
+    now[0] = 220.0
+    p.advance("runs", 2, "d")
     text = out.getvalue()
-    assert "2/4" in text and "4/4" in text and "[########]" in text and text.endswith("\n")
+    assert "fits 4/4, runs 3/3" in text and "[########]" in text and text.endswith("\n")
 
 
 # --- reading test utterances with the learned words --------------------------------------

@@ -110,7 +110,10 @@ def test_result_folder_contract(tiny):
         assert -1 <= spcoa["ARI_C"] <= 1 and 0 <= spcoa["PAR_sentence"] <= 1
     summary = json.loads((out / "summary.json").read_text())
     assert printed["summary"] == summary
-    assert set(summary) == set(conds)
+    assert set(summary) == set(conds) | {"paired"}
+    claims = {(r["a"], r["b"], r["metric"]) for r in summary["paired"]}
+    assert claims == {("bos/spcoa", "bos/dpm", "ARI_C"), ("bos/spcoa", "mcl_baseline", "EAR"),
+                      ("bos/spcoa", "mcl_baseline", "loc_error_m")}
     ari = [numbers[t, "bos/spcoa"]["ARI_C"] for t in range(2)]
     assert summary["bos/spcoa"]["ARI_C"] == pytest.approx(
         {"mean": np.mean(ari), "std": np.std(ari), "n": 2})

@@ -10,7 +10,7 @@ import json
 import numpy as np
 
 from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES
-from spcoa_jax.concepts.gibbs import SAMPLERS
+from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.experiments.baselines import BASELINES, kmeans_report
@@ -53,6 +53,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "weighted by mutual information with place; 'all': the paper's")
     parser.add_argument("--hyper-prior", action=argparse.BooleanOptionalAction, default=True,
                         help="draw β0 and V0 from their hyper-priors (default on)")
+    parser.add_argument("--split-merge", type=int, default=0, metavar="N",
+                        help="split-merge proposals of whole concepts a sweep (collapsed sampler)")
+    parser.add_argument("--switch-start", default="coin", choices=SWITCH_STARTS,
+                        help="the switch model's start: each token a fair coin, every token a "
+                             "background word, or half the chains each")
     parser.add_argument("--top", type=int, default=3, help="top words reported per concept")
     parser.add_argument("--out", help="folder for the first seed's selected Θ")
     parser.add_argument("--baseline", choices=BASELINES,
@@ -75,7 +80,8 @@ def main(args: argparse.Namespace) -> int:
     teaching_of, report = _teaching(args)
     baseline = kmeans_report(teaching_of, args.seeds) if args.baseline == "kmeans" else None
     spec = model_spec(args.model, Hyper(), words=args.word_selection, sampler=args.sampler,
-                      hyper_prior=args.hyper_prior)
+                      hyper_prior=args.hyper_prior, split_merge=args.split_merge,
+                      switch_start=args.switch_start)
     hyper = spec.hyper
     scores, first = learn_seeds(teaching_of, args.seeds, spec, speech=args.words,
                                 segment_iterations=args.segment_iterations, chains=args.chains,
@@ -85,6 +91,7 @@ def main(args: argparse.Namespace) -> int:
               "seeds": args.seeds, "iterations": args.iterations,
               "data": args.data or args.positions or f"world:{args.world}", **report,
               "word_selection": spec.words, "sampler": spec.sampler,
+              "split_merge": spec.split_merge, "switch_start": spec.switch_start,
               "hyper_prior": [k for k, v in spec.prior._asdict().items() if v is not None],
               **{k: mean_std(scores[k]) for k in ("ARI_C", "ARI_i") if scores[k]},
               "concepts_used": mean_std(scores["concepts_used"]),

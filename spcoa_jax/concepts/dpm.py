@@ -19,11 +19,13 @@ def dpm_hyper(hyper: Hyper) -> Hyper:
 
 def fit_dpm(key, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
             select: str = "joint", sampler: str = "blocked", words: str = "all",
-            prior: HyperPrior = FIXED, trace: bool = False) -> FitResult:
+            prior: HyperPrior = FIXED, trace: bool = False, split_merge: int = 0,
+            switch_start: str = "coin") -> FitResult:
     """Fit the DPM of unigrams to bags of words O [N, V]; positions play no part (so neither
     does a hyper-prior on V0). ``words`` and ``prior`` as in :func:`fit`: the DPM can have the
     same word model as SpCoA, so that SpCoA − DPM measures what the positions add."""
     O = jnp.asarray(O, jnp.float32)
     x = jnp.zeros((O.shape[0], 2), jnp.float32)
     return fit(key, x, O, dpm_hyper(hyper), chains=chains, iterations=iterations, select=select,
-               sampler=sampler, words=words, prior=prior._replace(V0=None), trace=trace)
+               sampler=sampler, words=words, prior=prior._replace(V0=None), trace=trace,
+               split_merge=split_merge, switch_start=switch_start)

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.gibbs import (SAMPLERS, X_SD, Chain, GibbsState, Trace,
+from spcoa_jax.concepts.gibbs import (SAMPLERS, SWITCH_STARTS, X_SD, Chain, GibbsState, Trace,
                                       concepts_holding, log_joint_state, run_chain, sparse_words,
                                       words_bucket)
 from spcoa_jax.concepts.hyper import Hyper
@@ -63,10 +63,11 @@ def vocabulary_bucket(V: int) -> int:
     return max(256, 1 << max(V - 1, 0).bit_length())
 
 
-def _chain(key, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
+def _chain(key, coin, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
            resample_x: bool, x_sd: float, chain: Chain):
     """One chain's final state, its three selection scores, and its trace (or None)."""
-    s, trace = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, chain)
+    s, trace = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, chain,
+                         coin)
     words = sparse_words(O, chain.words_per_utterance) if chain.repeat else None
     lj = log_joint_state(s, O, hyper, word_mask, chain, words)
     if resample_x:
@@ -77,14 +78,22 @@ def _chain(key, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
 
 def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: int,
                 resample_x: bool, x_sd: float, sampler: str, prior: HyperPrior = FIXED,
-                switch: bool = False, trace: bool = False):
+                switch: bool = False, trace: bool = False, split_merge: int = 0,
+                switch_start: str = "coin"):
     """:func:`_chain` for every key, spread over the devices."""
     chain = Chain(sampler, words_bucket(O) if sampler == "collapsed" else 0, prior,
                   max_repeat(O) if switch else 0,
-                  count_bucket(O) if prior != FIXED else 0, trace)
-    return run_rows(_chain, keys, chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
+                  count_bucket(O) if prior != FIXED else 0, trace, split_merge)
+    return run_rows(_chain, keys, coin_starts(keys.shape[0], switch_start),
+                    chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
                     hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
                     x_sd=x_sd, chain=chain)
+
+
+def coin_starts(chains: int, switch_start: str):
+    """[chains] which chains start their switches from the coin (the rest from the background)."""
+    c = jnp.arange(chains)
+    return {"mixed": c % 2 == 1, "background": c < 0, "coin": c >= 0}[switch_start]
 
 
 def count_bucket(O) -> int:
@@ -104,7 +113,8 @@ def chain_keys(key, chains: int):
 def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
         anneal: int = 0, select: str = "joint", words: str = "all", resample_x: bool = False,
         x_sd: float = X_SD, sampler: str = "blocked", prior: HyperPrior = FIXED,
-        trace: bool = False) -> FitResult:
+        trace: bool = False, split_merge: int = 0,
+        switch_start: str = "coin") -> FitResult:
     """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
     of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
     mutual information. ``sampler`` draws C_t ``"collapsed"`` (W, φ, π integrated out) or
@@ -115,6 +125,12 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     (:mod:`~spcoa_jax.concepts.hyperprior`; the default, ``FIXED``, keeps ``hyper``'s values),
     and the chains are then scored with them averaged over their grids. ``trace`` records each
     chain's log joint and number of concepts after every sweep (``FitResult.trace``).
+``split_merge`` adds that many split–merge proposals of whole concepts to every sweep
+(collapsed sampler; :mod:`~spcoa_jax.concepts.split_merge`). ``switch_start``: where the
+switch model's chains start: each token's switch a fair coin (``"coin"``), every token a
+background word (``"background"``), or ``"mixed"``, the odd chains from the coin and the even
+ones from the background, the joint selecting among both
+(:func:`~spcoa_jax.concepts.gibbs.init_state`).
 
     ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
     each word by its mutual information with the selected chain's position clusters
@@ -136,6 +152,15 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if sampler not in SAMPLERS:
         raise SpcoaError(f"unknown sampler {sampler!r}; expected one of {SAMPLERS}",
                          key="sampler")
+    if split_merge and sampler != "collapsed":
+        raise SpcoaError("split-merge moves need sampler 'collapsed' (they score concepts with "
+                         f"Θ integrated out), got {sampler!r}", key="split_merge")
+    if switch_start not in SWITCH_STARTS:
+        raise SpcoaError(f"unknown switch start {switch_start!r}; expected one of "
+                         f"{SWITCH_STARTS}", key="switch_start")
+    if split_merge < 0:
+        raise SpcoaError(f"split_merge must be >= 0 proposals a sweep, got {split_merge}",
+                         key="split_merge")
     if words not in WORD_MODES:
         raise SpcoaError(f"unknown word mode {words!r}; expected one of {WORD_MODES}", key="words")
     x = jnp.asarray(x, jnp.float32)
@@ -154,11 +179,13 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     if words == "mi":
         key, k_positions = jax.random.split(key)
         place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), in_vocabulary,
-                            hyper, iterations, anneal, resample_x, x_sd, sampler, prior)
+                            hyper, iterations, anneal, resample_x, x_sd, sampler, prior,
+                            split_merge=split_merge)
         weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
     state, lj, ll, mi, traced = _fit_chains(chain_keys(key, chains), x, O * weights,
                                             in_vocabulary, hyper, iterations, anneal, resample_x,
-                                            x_sd, sampler, prior, words == "switch", trace)
+                                            x_sd, sampler, prior, words == "switch", trace,
+                                            split_merge, switch_start)
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
     theta = state.theta
     theta = theta._replace(log_W=theta.log_W[..., :V],

@@ -34,10 +34,12 @@ from kernels.special import lgamma_positive
 from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta, counts, sample_theta
 from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, HyperValues, hyper_at,
                                            log_joint_marginal, sample_hyper, values_of)
-from spcoa_jax.concepts.switch import (concept_words, init_switches, log_switch_evidence,
-                                       sample_background, switch_concepts)
+from spcoa_jax.concepts.split_merge import split_merge
+from spcoa_jax.concepts.switch import (concept_words, init_switches,
+                                       log_switch_evidence, sample_background, switch_concepts)
 
 SAMPLERS = ("blocked", "collapsed")
+SWITCH_STARTS = ("coin", "background", "mixed")
 X_SD = 0.1
 """Default sd (m) of eq. 21's prior N(x_t | x̂_t, x_sd² I) around the estimated positions."""
 
@@ -152,7 +154,9 @@ class Chain(NamedTuple):
     hyper-priors. ``repeat`` > 0 selects the background-switch word model
     (:mod:`~spcoa_jax.concepts.switch`; the collapsed sampler only), with that many tokens of
     one word in one utterance at most; ``max_count`` bounds every count (the hyper-priors'
-    histograms); ``trace`` records every sweep's :class:`Trace`."""
+    histograms); ``trace`` records every sweep's :class:`Trace`; ``split_merge`` > 0 adds that many
+split–merge proposals of whole concepts after each sweep's C_t (collapsed sampler only,
+:mod:`~spcoa_jax.concepts.split_merge`)."""
 
     sampler: str = "blocked"
     words_per_utterance: int = 8
@@ -160,6 +164,7 @@ class Chain(NamedTuple):
     repeat: int = 0
     max_count: int = 0
     trace: bool = False
+    split_merge: int = 0
 
 
 class Trace(NamedTuple):
@@ -192,6 +197,17 @@ def _concept_table(O, words: SparseWords | None, s):
     return O if s is None else concept_words(words.index, s, O.shape[1])
 
 
+def _split_merge_moves(key, C, i, index, count, width: int, hyper: Hyper, attempts: int,
+                       word_power, word_mask):
+    """``attempts`` split–merge proposals in turn (a rolled loop: one copy of the move)."""
+    V = width if word_mask is None else jnp.sum(word_mask)
+
+    def _one(C, k):
+        return split_merge(k, C, i, index, count, width, V, hyper, word_mask, word_power)[0], None
+
+    return jax.lax.scan(_one, C, jax.random.split(key, attempts))[0]
+
+
 def resample_positions(key, x_hat, i, mu, M, x_sd: float):
     """x_t ~ N(x_t | x̂_t, x_sd² I) N(x_t | μ_{i_t}, Σ_{i_t}) (normalised): eq. 21 with the
     motion and sensor terms p(x_{t+1} | x_t, u) p(z_t | x_t) p(x_t | x_{t-1}, u) replaced by a
@@ -218,14 +234,24 @@ def indifferent_theta(L: int, K: int, V: int, D: int, word_mask=None) -> tuple[T
 
 
 def init_state(key, x, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
-               words: SparseWords | None = None) -> GibbsState:
-    """A random start: C_t uniform over L (and each switch a fair coin) and Θ indifferent
-    (:func:`indifferent_theta`), so that the first sweep's i_t are uniform over K
-    (``word_mask [V]``: the vocabulary, when O's columns are padded)."""
+               words: SparseWords | None = None, coin=False) -> GibbsState:
+    """A random start: C_t uniform over L and Θ indifferent (:func:`indifferent_theta`), so
+    that the first sweep's i_t are uniform over K (``word_mask [V]``: the vocabulary, when O's
+    columns are padded). Under the switch model each token's switch starts as a fair coin
+    (``coin``, a traced bool, so that chains of both starts share one program), or else every
+    token as a background word. From the background the first sweeps form concepts around
+    positions and a place's name becomes a concept word where it gathers: on a real building
+    (CC4F) no chain then forms concepts around sentence templates, as a third of the coin's
+    chains do, and the chains agree far more; but selection by the joint already skips the
+    template chains, and on the development data as a whole the coin's selected chains scored
+    as well or better (docs/log.md, 2026-12-21)."""
     k_C, k_s = jax.random.split(key)
     N = x.shape[0]
     C = jax.random.randint(k_C, (N,), 0, hyper.L, dtype=jnp.int32)
-    s = init_switches(k_s, words.count, chain.repeat) if chain.repeat else None
+    s = None
+    if chain.repeat:
+        s = jnp.where(coin, init_switches(k_s, words.count, chain.repeat),
+                      jnp.zeros_like(words.count))
     theta, M = indifferent_theta(hyper.L, hyper.K, O.shape[1], x.shape[1], word_mask)
     return GibbsState(C, jnp.zeros(N, jnp.int32), theta, x, M, s, values_of(hyper))
 
@@ -255,6 +281,9 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
                                chain.repeat, word_power)
     else:
         C = collapsed_concepts(k_C, state.C, i, O, words, h, word_power, word_mask)
+    if words is not None and chain.split_merge and C.shape[0] > 1:
+        C = _split_merge_moves(jax.random.fold_in(key, 4), C, i, words.index, words.count if s is None else s,
+                               O.shape[1], h, chain.split_merge, word_power, word_mask)
     values = state.h
     c = counts(state.x, _concept_table(O, words, s), C, i, hyper.L, hyper.K)
     if chain.prior != FIXED:
@@ -272,18 +301,18 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
 
 def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
               resample_x: bool = False, x_sd: float = X_SD, word_mask=None,
-              chain: Chain = Chain()) -> tuple[GibbsState, Trace | None]:
+              chain: Chain = Chain(), coin=False) -> tuple[GibbsState, Trace | None]:
     """A random start followed by ``iterations`` sweeps; the first ``anneal`` of them raise the
     words' likelihood to a power rising linearly to 1, so the early sweeps organise the
     concepts around positions before the phrase words can lock them in. ``chain`` says how
     (:class:`Chain`); the collapsed sampler reads each O_t's ``words_per_utterance`` (J)
     largest entries, so J must be at least the most distinct words of an utterance
-    (:func:`words_bucket`). Returns the final state and, with ``chain.trace``, its
-    :class:`Trace` (else None)."""
+    (:func:`words_bucket`); ``coin``: the switches' start (:func:`init_state`). Returns the
+    final state and, with ``chain.trace``, its :class:`Trace` (else None)."""
     k_init, k_run = jax.random.split(key)
     words = (sparse_words(O, chain.words_per_utterance) if chain.sampler == "collapsed"
              else None)
-    state = init_state(k_init, x, O, hyper, word_mask, chain, words)
+    state = init_state(k_init, x, O, hyper, word_mask, chain, words, coin)
     power = jnp.minimum(1.0, (jnp.arange(iterations, dtype=jnp.float32) + 1.0) / max(anneal, 1))
 
     def _step(s, j):

@@ -93,7 +93,7 @@ def niw_posterior(c: Counts, hyper: Hyper):
     return m_n + c.centre, kappa_n, 0.5 * (V_n + jnp.swapaxes(V_n, -1, -2)), nu_n
 
 
-def _log_dirichlet_multinomial(n, a, mask=None):
+def log_dirichlet_multinomial(n, a, mask=None):
     """log ∫ Π_j p_j^{n_j} Dir(p | a) dp along the last axis (a broadcasts against n); with a
     boolean ``mask`` (broadcasting likewise) the Dirichlet is over the masked-in entries only."""
     a = jnp.broadcast_to(a, n.shape)
@@ -121,9 +121,9 @@ def log_niw_evidence(c: Counts, hyper: Hyper):
 def factor_terms(c: Counts, hyper: Hyper, word_mask=None) -> dict:
     """The collapsed joint's factors, by the hyper-parameter each depends on: γ (π's
     Dirichlet–multinomial), α (the φ_l's), β0 (the W_l's), V0 (the positions' NIW evidence)."""
-    return {"gamma": _log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L),
-            "alpha": jnp.sum(_log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K)),
-            "beta0": jnp.sum(_log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask)),
+    return {"gamma": log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L),
+            "alpha": jnp.sum(log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K)),
+            "beta0": jnp.sum(log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask)),
             "V0": log_niw_evidence(c, hyper)}
 
 
@@ -135,9 +135,9 @@ def log_joint_collapsed(x, O, C, i, hyper: Hyper, word_mask=None):
     vocabulary when O's columns are padded (see :func:`~spcoa_jax.concepts.fit.fit`).
     """
     c = counts(x, O, C, i, hyper.L, hyper.K)
-    return (_log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L)
-            + jnp.sum(_log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K))
-            + jnp.sum(_log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask))
+    return (log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L)
+            + jnp.sum(log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K))
+            + jnp.sum(log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask))
             + log_niw_evidence(c, hyper))
 
 

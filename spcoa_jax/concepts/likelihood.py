@@ -22,7 +22,11 @@ def token_log_W(theta: Theta):
 
 
 def log_gaussian(theta: Theta, xy):
-    """[M, K] log N(x_m | μ_k, Σ_k) for positions xy [M, D]."""
+    """[M, K] log N(x_m | μ_k, Σ_k) for positions xy [M, D]; −inf for a Σ_k that float32 cannot
+    factorise. Such Σ_k are draws of an empty distribution from the NIW prior (ν0 = 2 in two
+    dimensions has heavy tails: entries of 10⁸ m² with a condition number past 10⁷ happen), whose
+    NaN would otherwise poison every sum over k (a seed of SIGVerseV2 scored name PAR 0.1 at
+    every spot); at a real position their density is negligible anyway."""
     D = xy.shape[-1]
     chol = jnp.linalg.cholesky(theta.Sigma)
     # whiten with the K small inverse factors once, then one batched product over the M points
@@ -31,7 +35,8 @@ def log_gaussian(theta: Theta, xy):
     white = jnp.einsum("kij,mkj->mki", inv, xy[:, None, :] - theta.mu[None, :, :])  # [M, K, D]
     maha = jnp.sum(white * white, axis=-1)                                          # [M, K]
     log_det = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
-    return -0.5 * (maha + log_det[None, :] + D * jnp.log(2.0 * jnp.pi))
+    log_n = -0.5 * (maha + log_det[None, :] + D * jnp.log(2.0 * jnp.pi))
+    return jnp.where(jnp.isnan(log_n), -jnp.inf, log_n)
 
 
 def log_position_given_concept(theta: Theta, xy):

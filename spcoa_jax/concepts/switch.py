@@ -44,7 +44,7 @@ def max_repeat(O) -> int:
 
 
 def init_switches(key, count, repeat: int):
-    """s_tj ~ Binomial(c_tj, 1/2): a random start of the switches."""
+    """s_tj ~ Binomial(c_tj, 1/2): each token's switch a fair coin (the DPM's start)."""
     u = uniforms(key, count.shape + (repeat,))
     return jnp.sum((u < 0.5) & (jnp.arange(repeat) < count[..., None]), axis=-1).astype(count.dtype)
 

@@ -77,6 +77,8 @@ class Gibbs:
     words: str = "switch"    # word model: "switch" (concept or background word per token) |
                              # "mi" (weighted by mutual information with place) | "all"
     hyper_prior: bool = True  # draw β0 and V0 from hyper-priors (concepts/hyperprior.py)
+    split_merge: int = 0     # split-merge proposals of whole concepts a sweep (collapsed)
+    switch_start: str = "coin"  # the switches' start: "coin" | "background" | "mixed"
     L: int = 50
     K: int = 50
     alpha: float = 1.5
@@ -131,6 +133,7 @@ _CHOICES = {
     "speech.methods": METHODS, "gibbs.models": MODELS,
     "gibbs.select": ("joint", "likelihood", "mi"),
     "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": ("switch", "mi", "all"),
+    "gibbs.switch_start": ("coin", "background", "mixed"),
     "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
     "mcl.speech_likelihood": ("conditional", "joint"),
 }
@@ -138,7 +141,7 @@ _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "spe
              "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
              "mcl.max_vocab", "distributed.num_processes", "gibbs.alpha", "gibbs.gamma",
              "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
-_NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "mcl.lag", "mcl.ess_threshold",
+_NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "gibbs.split_merge", "mcl.lag", "mcl.ess_threshold",
                  "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}
 

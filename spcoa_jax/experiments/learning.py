@@ -27,16 +27,20 @@ class ModelSpec(NamedTuple):
     sampler: str
     prior: HyperPrior
     positions: bool     # has position distributions (i_t, place names): not the DPM
+    split_merge: int = 0  # split–merge proposals a sweep (collapsed sampler)
+    switch_start: str = "coin"  # the switches' start (gibbs.SWITCH_STARTS)
 
 
 def model_spec(model: str, hyper: Hyper, *, words: str = "switch", sampler: str = "collapsed",
-               hyper_prior: bool = True) -> ModelSpec:
+               hyper_prior: bool = True, split_merge: int = 0,
+               switch_start: str = "coin") -> ModelSpec:
     """``"spcoa"``: the engine's model (``words``, ``sampler`` and, with ``hyper_prior``,
     β0 and V0 drawn from their hyper-priors: :class:`~spcoa_jax.concepts.hyperprior.HyperPrior`;
     β0 stays fixed under the fractional counts of ``words="mi"``). ``"spcoa_paper"``: the paper's
     model as printed, every word a concept word, its hyper-parameters (``Hyper()``'s, at
     ``hyper``'s L and K), the blocked sampler. ``"dpm"``: the words-only baseline with the same
-    word model and priors as ``"spcoa"``."""
+    word model and priors as ``"spcoa"``. ``split_merge``: proposals a sweep of whole concepts,
+``switch_start``: where the switches start (neither in ``"spcoa_paper"``: the paper's sampler)."""
     prior = HyperPrior() if hyper_prior else FIXED
     if words == "mi":
         prior = prior._replace(beta0=None)
@@ -44,8 +48,9 @@ def model_spec(model: str, hyper: Hyper, *, words: str = "switch", sampler: str 
         return ModelSpec(Hyper(L=hyper.L, K=hyper.K), "all", "blocked", FIXED, True)
     if model == "dpm":
         return ModelSpec(hyper._replace(K=1), "all" if words == "mi" else words, sampler,
-                         prior._replace(V0=None), False)
-    return ModelSpec(hyper, words, sampler, prior, True)
+                         prior._replace(V0=None), False, split_merge,
+                         switch_start)
+    return ModelSpec(hyper, words, sampler, prior, True, split_merge, switch_start)
 
 
 def fit_model(key, x, O, spec: ModelSpec, *, chains: int, iterations: int, anneal: int = 0,
@@ -54,10 +59,12 @@ def fit_model(key, x, O, spec: ModelSpec, *, chains: int, iterations: int, annea
     sees O alone and has no ``anneal``. ``trace``: record the chains' traces (R̂)."""
     if not spec.positions:
         return fit_dpm(key, O, spec.hyper, chains=chains, iterations=iterations, select=select,
-                       sampler=spec.sampler, words=spec.words, prior=spec.prior, trace=trace)
+                       sampler=spec.sampler, words=spec.words, prior=spec.prior, trace=trace,
+                       split_merge=spec.split_merge, switch_start=spec.switch_start)
     return fit(key, jnp.asarray(x), O, spec.hyper, chains=chains, iterations=iterations,
                anneal=anneal, select=select, words=spec.words, sampler=spec.sampler,
-               prior=spec.prior, trace=trace)
+               prior=spec.prior, trace=trace, split_merge=spec.split_merge,
+               switch_start=spec.switch_start)
 
 
 class SeedLearned(NamedTuple):

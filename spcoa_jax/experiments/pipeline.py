@@ -80,7 +80,8 @@ def spec_of(config: Config, model: str) -> ModelSpec:
     """What ``model`` fits with under the config's [gibbs] settings."""
     g = config.gibbs
     return model_spec(model, hyper_of(config), words=g.words, sampler=g.sampler,
-                      hyper_prior=g.hyper_prior)
+                      hyper_prior=g.hyper_prior, split_merge=g.split_merge,
+                      switch_start=g.switch_start)
 
 
 class DatasetSource:

@@ -15,6 +15,7 @@ import numpy as np
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import Config
+from spcoa_jax.experiments.paired import PAIRED, paired_markdown, paired_table
 
 METRICS = ("ARI_C", "ARI_i", "PAR_sentence", "PAR_name", "loc_error_m", "EAR")
 BASELINE = "mcl_baseline"
@@ -90,7 +91,8 @@ def mean_std(values) -> dict:
 
 
 def summarize(records: list[dict], order: list[str]) -> dict:
-    """condition → metric → {mean, std, n} over the trials' lines."""
+    """condition → metric → {mean, std, n} over the trials' lines, and under ``"paired"`` the
+    paired comparisons of the conditions (:mod:`~spcoa_jax.experiments.paired`)."""
     out = {}
     for condition in order:
         rows = [r for r in records if r["condition"] == condition]
@@ -98,6 +100,7 @@ def summarize(records: list[dict], order: list[str]) -> dict:
                  if any(m in r for r in rows)}
         if stats:
             out[condition] = stats
+    out[PAIRED] = paired_table(records, order, BASELINE)
     return out
 
 
@@ -106,35 +109,67 @@ def summary_markdown(summary: dict, title: str) -> str:
     rule = "| --- |" + " --- |" * len(METRICS) + "\n"
     rows = []
     for condition, stats in summary.items():
+        if condition == PAIRED:
+            continue
         cells = [f"{stats[m]['mean']:.3f} ± {stats[m]['std']:.3f} (n={stats[m]['n']})"
                  if m in stats else "—" for m in METRICS]
         rows.append(f"| {condition} | " + " | ".join(cells) + " |\n")
-    return f"# {title}\n\n" + header + rule + "".join(rows)
+    paired = summary.get(PAIRED)
+    tail = ("\n## Paired differences over the trials\n\n" + paired_markdown(paired)
+            if paired else "")
+    return f"# {title}\n\n" + header + rule + "".join(rows) + tail
 
 
 # --- progress ----------------------------------------------------------------------------
 
 class Progress:
-    """A plain-text progress bar on stderr: done/total (trial, condition) pairs, elapsed, ETA.
-    Thread-safe (the runner's learning threads advance it)."""
+    """A plain-text progress bar on stderr over kinds of work (``totals``: units of each, e.g.
+    Gibbs fits and localization runs), with elapsed time and an ETA that sums, per kind, its
+    units left times its measured seconds per unit: a batch of localization runs after the fits
+    counts as the time it takes, not as one more fit. Until a kind with work left has been
+    measured, the ETA is a lower bound ("ETA ≥"). A unit's time is the ``seconds`` it is
+    advanced with, or else the wall time since the previous advance (the throughput, with
+    learning threads). Thread-safe (the runner's learning threads advance it)."""
 
-    def __init__(self, total: int, done: int, stream=sys.stderr, width: int = 30):
-        self.total, self.done, self.stream, self.width = total, done, stream, width
-        self.start, self.start_done = time.perf_counter(), done
+    def __init__(self, totals: dict[str, int], done: dict[str, int] | None = None,
+                 stream=sys.stderr, width: int = 30, clock=time.perf_counter):
+        self.totals = dict(totals)
+        self.done = {k: min(totals[k], (done or {}).get(k, 0)) for k in totals}
+        self.seconds = dict.fromkeys(totals, 0.0)   # time measured per kind, this session
+        self.measured = dict.fromkeys(totals, 0)    # units it was measured over
+        self.stream, self.width, self.clock = stream, width, clock
+        self.start = self.last = clock()
         self.lock = threading.Lock()
 
-    def advance(self, n: int, what: str) -> None:
+    def advance(self, kind: str, n: int, what: str, seconds: float | None = None) -> None:
         with self.lock:
-            self._advance(n, what)
+            now = self.clock()
+            self.seconds[kind] += now - self.last if seconds is None else seconds
+            self.last = now
+            self.measured[kind] += n
+            self.done[kind] = min(self.totals[kind], self.done[kind] + n)
+            self._draw(now, what)
 
-    def _advance(self, n: int, what: str) -> None:
-        self.done = min(self.total, self.done + n)
-        elapsed = time.perf_counter() - self.start
-        rate = (self.done - self.start_done) / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
-        filled = self.width * self.done // max(self.total, 1)
-        self.stream.write(f"\r[{'#' * filled}{'-' * (self.width - filled)}] {self.done}/"
-                          f"{self.total} {elapsed:6.0f}s elapsed, ETA {eta:5.0f}s  {what:<24}")
-        if self.done >= self.total:
+    def eta(self) -> tuple[float, bool]:
+        """(seconds left, whether that is only a lower bound: a kind with work left unmeasured)."""
+        left, bound = 0.0, False
+        for kind, total in self.totals.items():
+            rest = total - self.done[kind]
+            if rest > 0 and self.measured[kind]:
+                left += rest * self.seconds[kind] / self.measured[kind]
+            bound |= rest > 0 and not self.measured[kind]
+        return left, bound
+
+    def _draw(self, now: float, what: str) -> None:
+        elapsed = now - self.start
+        left, bound = self.eta()
+        total, done = sum(self.totals.values()), sum(self.done.values())
+        fraction = done / max(total, 1) if bound else elapsed / max(elapsed + left, 1e-9)
+        filled = int(self.width * min(fraction, 1.0))
+        counts = ", ".join(f"{k} {self.done[k]}/{t}" for k, t in self.totals.items())
+        self.stream.write(f"\r[{'#' * filled}{'-' * (self.width - filled)}] {counts} "
+                          f"{elapsed:6.0f}s elapsed, ETA {'≥' if bound else ' '}{left:5.0f}s  "
+                          f"{what:<24}")
+        if done >= total:
             self.stream.write("\n")
         self.stream.flush()

@@ -111,8 +111,7 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
     order = conditions(config)
     trials = config.experiment.trials
     todo = [t for t in range(trials) if any((t, c) not in done for c in order)]
-    bar = Progress(trials * len(order), sum((t, c) in done for t in range(trials) for c in order),
-                   stream=sys.stderr if progress else open(os.devnull, "w"))
+    bar = _progress(config, done, sys.stderr if progress else open(os.devnull, "w"))
     source = pipeline.make_source(config)
     if writer and source.positions is not None:
         write_atomic(out / POSITIONS, json.dumps(source.positions, indent=1).encode())
@@ -136,6 +135,30 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
         write_atomic(out / "summary.md",
                      summary_markdown(summary, f"{config.experiment.name}: {trials} trials").encode())
     return summary
+
+
+def _smoothing(config: Config) -> bool:
+    """Whether the teaching positions come from MCL and the smoother (work the bar counts)."""
+    return config.teaching.positions not in ("true", "dataset")
+
+
+def _progress(config: Config, done: set, stream) -> Progress:
+    """The bar's work, three kinds of their own cost: a fit per (trial, method, model), per
+    trial the smoother's run (its teaching positions) and the test runs (plain MCL, each model
+    with positions; global, concept-aided and compiled anew, they cost several smoother runs:
+    the room's 16 took 153 s after 4 smoother runs of 46 s). A trial's lines are written
+    together, so a trial with its baseline line in is done."""
+    trials, methods, models = (config.experiment.trials, config.speech.methods,
+                               config.gibbs.models)
+    runs = 1 + len(methods) * sum(pipeline.spec_of(config, m).positions for m in models)
+    fits = sum((t, f"{m}/{model}") in done for t in range(trials) for m in methods
+               for model in models)
+    localized = sum((t, BASELINE) in done for t in range(trials))
+    totals = {"fits": trials * len(methods) * len(models), "test runs": trials * runs}
+    finished = {"fits": fits, "test runs": localized * runs}
+    if _smoothing(config):
+        totals["smoothing"], finished["smoothing"] = trials, localized
+    return Progress(totals, finished, stream=stream)
 
 
 class TrialLearned(NamedTuple):
@@ -182,7 +205,11 @@ class _Learner:
     def submit(self, batch: list[int]) -> list:
         """Futures of the batch's trials (their teaching positions computed here, together)."""
         inputs = [self.source(t) for t in batch]
+        start = time.perf_counter()
         positions = pipeline.teaching_positions(self.config, batch, inputs)
+        if _smoothing(self.config):
+            self.bar.advance("smoothing", len(batch), f"smoothed trials {batch[0]}-{batch[-1]}",
+                             seconds=time.perf_counter() - start)
         jobs = [(t, inp, x) for t, inp, x in zip(batch, inputs, positions)]
         if self.pool is None:
             return [_Deferred(self._learn, *job) for job in jobs]
@@ -201,7 +228,7 @@ class _Learner:
                     raise _Stopped
                 r = pipeline.learn(config, key, x, inp, heard[method], method, model)
                 learned[method, model] = r
-                self.bar.advance(1, f"trial {t} {method}/{model}")
+                self.bar.advance("fits", 1, f"trial {t} {method}/{model}")
                 if pipeline.spec_of(config, model).positions:
                     seg = heard[method].segmentation
                     runs.append(pipeline.Run(
@@ -254,7 +281,8 @@ def record_batch(config: Config, trials: list[TrialLearned], out: Path | None,
                 record["seconds"] = seconds
                 lines.append(record)
         lines.append({"trial": tl.trial, "condition": BASELINE, **metrics[tl.trial, BASELINE]})
-    bar.advance(len(trials), f"localized trials {trials[0].trial}-{trials[-1].trial}")
+    bar.advance("test runs", len(runs), f"localized trials {trials[0].trial}-{trials[-1].trial}",
+                seconds=time.perf_counter() - start)
     return lines
 
 
