@@ -172,7 +172,7 @@ def test_summary_matches_numpy():
     assert set(s["lattice/spcoa"]) == {"ARI_C", "loc_error_m"}      # seconds is not a metric
     assert set(s["lattice/dpm"]) == {"ARI_C"}                       # no localization for DPM
     assert set(s["mcl_baseline"]) == {"EAR"}
-    table = summary_markdown(s, "t")
+    table = summary_markdown(s, "t").split("\n## ")[0]    # the conditions (paired: test_paired)
     assert f"{v.mean():.3f} ± {v.std():.3f} (n=5)" in table and table.count("\n| ") == 5  # header, rule, 3 rows
 
 
