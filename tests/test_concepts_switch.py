@@ -156,3 +156,21 @@ def test_switch_needs_whole_counts_and_the_collapsed_sampler():
             sampler="collapsed")
     with pytest.raises(SpcoaError, match="β0"):
         fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="mi", prior=PRIOR)
+
+
+def test_switch_starts():
+    from spcoa_jax.concepts.fit import coin_starts
+    from spcoa_jax.concepts.gibbs import Chain, init_state, sparse_words
+    from spcoa_jax.concepts.switch import init_switches
+    words, chain = sparse_words(O, 3), Chain("collapsed", 3, repeat=4)
+    key = jax.random.key(4)
+    background = init_state(key, X, O, TINY, None, chain, words, coin=False)
+    coin = init_state(key, X, O, TINY, None, chain, words, coin=True)
+    assert np.all(np.asarray(background.s) == 0)
+    np.testing.assert_array_equal(coin.s, init_switches(jax.random.split(key)[1], words.count, 4))
+    np.testing.assert_array_equal(coin.C, background.C)          # only the switches differ
+    assert np.asarray(coin_starts(5, "mixed")).tolist() == [False, True, False, True, False]
+    assert not np.any(coin_starts(3, "background")) and np.all(coin_starts(3, "coin"))
+    with pytest.raises(SpcoaError, match="switch start"):
+        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="switch",
+            sampler="collapsed", switch_start="heads")

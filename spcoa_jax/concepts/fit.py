@@ -125,12 +125,12 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     (:mod:`~spcoa_jax.concepts.hyperprior`; the default, ``FIXED``, keeps ``hyper``'s values),
     and the chains are then scored with them averaged over their grids. ``trace`` records each
     chain's log joint and number of concepts after every sweep (``FitResult.trace``).
-``split_merge`` adds that many split–merge proposals of whole concepts to every sweep
-(collapsed sampler; :mod:`~spcoa_jax.concepts.split_merge`). ``switch_start``: where the
-switch model's chains start: each token's switch a fair coin (``"coin"``), every token a
-background word (``"background"``), or ``"mixed"``, the odd chains from the coin and the even
-ones from the background, the joint selecting among both
-(:func:`~spcoa_jax.concepts.gibbs.init_state`).
+    ``split_merge`` adds that many split–merge proposals of whole concepts to every sweep
+    (collapsed sampler; :mod:`~spcoa_jax.concepts.split_merge`). ``switch_start``: where the
+    switch model's chains start: each token's switch a fair coin (``"coin"``), every token a
+    background word (``"background"``), or ``"mixed"``, the odd chains from the coin and the
+    even ones from the background, the joint selecting among both
+    (:func:`~spcoa_jax.concepts.gibbs.init_state`).
 
     ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
     each word by its mutual information with the selected chain's position clusters

@@ -35,8 +35,8 @@ from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta, counts, sample_
 from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, HyperValues, hyper_at,
                                            log_joint_marginal, sample_hyper, values_of)
 from spcoa_jax.concepts.split_merge import split_merge
-from spcoa_jax.concepts.switch import (concept_words, init_switches,
-                                       log_switch_evidence, sample_background, switch_concepts)
+from spcoa_jax.concepts.switch import (concept_words, init_switches, log_switch_evidence,
+                                       sample_background, switch_concepts)
 
 SAMPLERS = ("blocked", "collapsed")
 SWITCH_STARTS = ("coin", "background", "mixed")
@@ -154,9 +154,9 @@ class Chain(NamedTuple):
     hyper-priors. ``repeat`` > 0 selects the background-switch word model
     (:mod:`~spcoa_jax.concepts.switch`; the collapsed sampler only), with that many tokens of
     one word in one utterance at most; ``max_count`` bounds every count (the hyper-priors'
-    histograms); ``trace`` records every sweep's :class:`Trace`; ``split_merge`` > 0 adds that many
-split–merge proposals of whole concepts after each sweep's C_t (collapsed sampler only,
-:mod:`~spcoa_jax.concepts.split_merge`)."""
+    histograms); ``trace`` records every sweep's :class:`Trace`; ``split_merge`` > 0 adds that
+    many split–merge proposals of whole concepts after each sweep's C_t (collapsed sampler
+    only, :mod:`~spcoa_jax.concepts.split_merge`)."""
 
     sampler: str = "blocked"
     words_per_utterance: int = 8
@@ -282,7 +282,8 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
     else:
         C = collapsed_concepts(k_C, state.C, i, O, words, h, word_power, word_mask)
     if words is not None and chain.split_merge and C.shape[0] > 1:
-        C = _split_merge_moves(jax.random.fold_in(key, 4), C, i, words.index, words.count if s is None else s,
+        concept_count = words.count if s is None else s   # the switch model: concept tokens
+        C = _split_merge_moves(jax.random.fold_in(key, 4), C, i, words.index, concept_count,
                                O.shape[1], h, chain.split_merge, word_power, word_mask)
     values = state.h
     c = counts(state.x, _concept_table(O, words, s), C, i, hyper.L, hyper.K)
