@@ -239,12 +239,9 @@ def init_state(key, x, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
     that the first sweep's i_t are uniform over K (``word_mask [V]``: the vocabulary, when O's
     columns are padded). Under the switch model each token's switch starts as a fair coin
     (``coin``, a traced bool, so that chains of both starts share one program), or else every
-    token as a background word. From the background the first sweeps form concepts around
-    positions and a place's name becomes a concept word where it gathers: on a real building
-    (CC4F) no chain then forms concepts around sentence templates, as a third of the coin's
-    chains do, and the chains agree far more; but selection by the joint already skips the
-    template chains, and on the development data as a whole the coin's selected chains scored
-    as well or better (docs/log.md, 2026-12-21)."""
+    token as a background word: then no chain forms concepts around sentence templates and
+    the chains agree far more, but the selected chains scored no better on the development
+    data (docs/log.md, 2026-12-21)."""
     k_C, k_s = jax.random.split(key)
     N = x.shape[0]
     C = jax.random.randint(k_C, (N,), 0, hyper.L, dtype=jnp.int32)

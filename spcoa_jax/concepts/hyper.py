@@ -93,7 +93,7 @@ def niw_posterior(c: Counts, hyper: Hyper):
     return m_n + c.centre, kappa_n, 0.5 * (V_n + jnp.swapaxes(V_n, -1, -2)), nu_n
 
 
-def log_dirichlet_multinomial(n, a, mask=None):
+def _log_dirichlet_multinomial(n, a, mask=None):
     """log ∫ Π_j p_j^{n_j} Dir(p | a) dp along the last axis (a broadcasts against n); with a
     boolean ``mask`` (broadcasting likewise) the Dirichlet is over the masked-in entries only."""
     a = jnp.broadcast_to(a, n.shape)
@@ -118,12 +118,18 @@ def log_niw_evidence(c: Counts, hyper: Hyper):
     return jnp.sum(per_k)
 
 
+def concept_terms(n_l, n_lk, n_lv, hyper: Hyper, word_mask=None) -> dict:
+    """The collapsed joint's factors that the concept indices touch, from their counts: γ (π's
+    Dirichlet–multinomial), α (the φ_l's) and β0 (the W_l's)."""
+    return {"gamma": _log_dirichlet_multinomial(n_l, hyper.gamma / hyper.L),
+            "alpha": jnp.sum(_log_dirichlet_multinomial(n_lk, hyper.alpha / hyper.K)),
+            "beta0": jnp.sum(_log_dirichlet_multinomial(n_lv, hyper.beta0, word_mask))}
+
+
 def factor_terms(c: Counts, hyper: Hyper, word_mask=None) -> dict:
-    """The collapsed joint's factors, by the hyper-parameter each depends on: γ (π's
-    Dirichlet–multinomial), α (the φ_l's), β0 (the W_l's), V0 (the positions' NIW evidence)."""
-    return {"gamma": log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L),
-            "alpha": jnp.sum(log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K)),
-            "beta0": jnp.sum(log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask)),
+    """The collapsed joint's factors, by the hyper-parameter each depends on: γ, α, β0
+    (:func:`concept_terms`) and V0 (the positions' NIW evidence)."""
+    return {**concept_terms(c.n_l, c.n_lk, c.n_lv, hyper, word_mask),
             "V0": log_niw_evidence(c, hyper)}
 
 
@@ -134,11 +140,8 @@ def log_joint_collapsed(x, O, C, i, hyper: Hyper, word_mask=None):
     coefficients are left out (they do not depend on C or i). ``word_mask [V]`` marks the
     vocabulary when O's columns are padded (see :func:`~spcoa_jax.concepts.fit.fit`).
     """
-    c = counts(x, O, C, i, hyper.L, hyper.K)
-    return (log_dirichlet_multinomial(c.n_l, hyper.gamma / hyper.L)
-            + jnp.sum(log_dirichlet_multinomial(c.n_lk, hyper.alpha / hyper.K))
-            + jnp.sum(log_dirichlet_multinomial(c.n_lv, hyper.beta0, word_mask))
-            + log_niw_evidence(c, hyper))
+    t = factor_terms(counts(x, O, C, i, hyper.L, hyper.K), hyper, word_mask)
+    return t["gamma"] + t["alpha"] + t["beta0"] + t["V0"]
 
 
 def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = True):

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 
 from kernels.samplers import uniforms
 from kernels.special import lgamma_positive
-from spcoa_jax.concepts.hyper import Hyper, log_dirichlet_multinomial
+from spcoa_jax.concepts.hyper import Hyper, concept_terms
 
 
 def log_concept_joint(C, i, index, count, V_table: int, hyper: Hyper, word_mask=None,
@@ -37,12 +37,10 @@ def log_concept_joint(C, i, index, count, V_table: int, hyper: Hyper, word_mask=
     """log p(C, i, concept words | h) up to what C does not touch: DirMult(n_l | γ/L) +
     Σ_l DirMult(n_lk | α/K) + word_power · Σ_l DirMult(n_lv | β0), from the sparse rows
     (index, count) [N, J] of the concept-word table (``V_table`` columns)."""
-    L, K = hyper.L, hyper.K
-    oc = jax.nn.one_hot(C, L, dtype=jnp.float32)
-    n_lv = jnp.zeros((L, V_table), jnp.float32).at[C[:, None], index].add(count)
-    return (log_dirichlet_multinomial(oc.sum(0), hyper.gamma / L)
-            + jnp.sum(log_dirichlet_multinomial(oc.T @ jax.nn.one_hot(i, K), hyper.alpha / K))
-            + word_power * jnp.sum(log_dirichlet_multinomial(n_lv, hyper.beta0, word_mask)))
+    oc = jax.nn.one_hot(C, hyper.L, dtype=jnp.float32)
+    n_lv = jnp.zeros((hyper.L, V_table), jnp.float32).at[C[:, None], index].add(count)
+    t = concept_terms(oc.sum(0), oc.T @ jax.nn.one_hot(i, hyper.K), n_lv, hyper, word_mask)
+    return t["gamma"] + t["alpha"] + word_power * t["beta0"]
 
 
 def _allocate(key, i, index, count, V_table: int, V, hyper: Hyper, members, anchors, given,

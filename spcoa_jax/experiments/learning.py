@@ -40,7 +40,8 @@ def model_spec(model: str, hyper: Hyper, *, words: str = "switch", sampler: str 
     model as printed, every word a concept word, its hyper-parameters (``Hyper()``'s, at
     ``hyper``'s L and K), the blocked sampler. ``"dpm"``: the words-only baseline with the same
     word model and priors as ``"spcoa"``. ``split_merge``: proposals a sweep of whole concepts,
-``switch_start``: where the switches start (neither in ``"spcoa_paper"``: the paper's sampler)."""
+    ``switch_start``: where the switches start (neither in ``"spcoa_paper"``: the paper's
+    sampler)."""
     prior = HyperPrior() if hyper_prior else FIXED
     if words == "mi":
         prior = prior._replace(beta0=None)

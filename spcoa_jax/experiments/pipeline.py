@@ -141,14 +141,18 @@ def smoothed_path(key, problem: Problem, *, num_particles: int, config: MCLConfi
     return trace.smoothed
 
 
+def smooths_teaching(config: Config) -> bool:
+    """Whether the teaching positions come from MCL and the smoother (not the truth or the
+    dataset's own)."""
+    return config.teaching.positions not in ("true", "dataset")
+
+
 def teaching_positions(config: Config, trials: list[int], inputs: list[TrialInput]) -> list:
     """x_{T_o} [N, 2] per trial as ``teaching.positions`` says; the smoother runs the batch's
     trials as one sharded ``vmap``."""
-    how = config.teaching.positions
-    if how == "true":
-        return [i.x_true for i in inputs]
-    if how == "dataset":
-        return [i.dataset_x for i in inputs]
+    if not smooths_teaching(config):
+        return [i.x_true if config.teaching.positions == "true" else i.dataset_x
+                for i in inputs]
     batch = stack([i.problem for i in inputs])
     keys = [jax.random.fold_in(trial_key(config, t), SMOOTH) for t in trials]
     paths = run_rows(smoothed_path, jnp.stack(keys), arrays_only(batch),

@@ -137,11 +137,6 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
     return summary
 
 
-def _smoothing(config: Config) -> bool:
-    """Whether the teaching positions come from MCL and the smoother (work the bar counts)."""
-    return config.teaching.positions not in ("true", "dataset")
-
-
 def _progress(config: Config, done: set, stream) -> Progress:
     """The bar's work, three kinds of their own cost: a fit per (trial, method, model), per
     trial the smoother's run (its teaching positions) and the test runs (plain MCL, each model
@@ -156,7 +151,7 @@ def _progress(config: Config, done: set, stream) -> Progress:
     localized = sum((t, BASELINE) in done for t in range(trials))
     totals = {"fits": trials * len(methods) * len(models), "test runs": trials * runs}
     finished = {"fits": fits, "test runs": localized * runs}
-    if _smoothing(config):
+    if pipeline.smooths_teaching(config):
         totals["smoothing"], finished["smoothing"] = trials, localized
     return Progress(totals, finished, stream=stream)
 
@@ -207,7 +202,7 @@ class _Learner:
         inputs = [self.source(t) for t in batch]
         start = time.perf_counter()
         positions = pipeline.teaching_positions(self.config, batch, inputs)
-        if _smoothing(self.config):
+        if pipeline.smooths_teaching(self.config):
             self.bar.advance("smoothing", len(batch), f"smoothed trials {batch[0]}-{batch[-1]}",
                              seconds=time.perf_counter() - start)
         jobs = [(t, inp, x) for t, inp, x in zip(batch, inputs, positions)]
