@@ -57,5 +57,10 @@ def test_stats_command_sets_real_lattices_beside_the_simulated_recognizer(capsys
     assert real["syllables_per_utterance"] == simulated["syllables_per_utterance"]
     for s in (real, simulated):
         assert 0 <= s["oracle_error"] <= s["viterbi_error"] <= 1
-    # what the issue measured: Julius's lattices are several times denser than the simulator's
-    assert real["arcs_per_syllable"] > 3 * simulated["arcs_per_syllable"]
+    # Julius's dictionary held some syllable groups whole (こちら, けいじょ); the simulator none
+    assert 0.05 < real["multi_syllable_arc_share"] < 0.5 and simulated["multi_syllable_arc_share"] == 0
+    # the simulator is calibrated to these lattices (recognizer.channel)
+    for k in ("nodes_per_syllable", "arcs_per_syllable"):
+        assert simulated[k] == pytest.approx(real[k], rel=0.2), k
+    for k, tol in (("viterbi_error", 0.05), ("oracle_error", 0.03), ("arc_score_q50", 1.0)):
+        assert abs(simulated[k] - real[k]) < tol, k

@@ -81,7 +81,8 @@ def test_bad_slf(tmp_path):
 
 
 def test_recognizer_is_calibrated_on_julius(julius_path):
-    """Best lattice path within ±3 points of Julius's real path (15.7 %); the 1-best worse."""
+    """Best lattice path within ±3 points of Julius's real path (15.7 %); the 1-best about as
+    much worse as the Viterbi path of Julius's lattices (31 % on these sentences' samples)."""
     gold = [kana_to_syllables(l.replace(" ", "")) for l in open(julius_path / "albertB_gold.txt", encoding="utf-8")]
     real = [kana_to_syllables(l.replace(" ", "")) for l in
             open(julius_path / "albertB_julius_lattice_path.txt", encoding="utf-8")]
@@ -97,7 +98,7 @@ def test_recognizer_is_calibrated_on_julius(julius_path):
         b, lb = _pad(r.one_best)
         one_best.append(levenshtein_batch(a, la, b, lb).sum() / n)
     assert abs(np.mean(oracle) - real_ser) < 0.03
-    assert np.mean(oracle) + 0.02 < np.mean(one_best) < np.mean(oracle) + 0.12
+    assert np.mean(oracle) + 0.08 < np.mean(one_best) < np.mean(oracle) + 0.2
     # paths of different lengths exist: the lattice is not a sausage
     assert any(len(set(_lengths(l))) > 1 for l in r.lattices)
 

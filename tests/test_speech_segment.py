@@ -72,6 +72,59 @@ def test_forward_filtering_backward_sampling_is_exact():
     assert _words(cand, types, best_words(model, cand, amw)) == max(exact, key=exact.get)
 
 
+# か き at two alignments (through node 1 or node 2), or こ: the two paths of か き are one
+# candidate of the word かき (0 -> 3), but two different pairs of words か | き
+ALIGN = {(0, 1, KA): -0.3, (1, 3, KI): -0.4, (0, 2, KA): -1.1, (2, 3, KI): -0.2, (0, 3, KO): -1.0}
+
+
+def _exact_aligned(model, wt, scale):
+    """Exact log weights of the words of the ``ALIGN`` lattice, path by path: each path's
+    likelihood raised to ``scale``, summed over the paths of the same words."""
+    def log_lm(seq):
+        ws = [wt[w] for w in seq]
+        return sum(model.log_prob(v, w) for v, w in zip([model.W, *ws], [*ws, model.W]))
+    via = [ALIGN[0, 1, KA] + ALIGN[1, 3, KI], ALIGN[0, 2, KA] + ALIGN[2, 3, KI]]
+    return {((KA, KI),): np.logaddexp(*(scale * np.array(via))) + log_lm([(KA, KI)]),
+            ((KA,), (KI,)): np.logaddexp(*(scale * np.array(via))) + log_lm([(KA,), (KI,)]),
+            ((KO,),): scale * ALIGN[0, 3, KO] + log_lm([(KO,)])}
+
+
+@pytest.mark.parametrize("beta", [1.0, 0.5])
+def test_alignments_of_one_word_are_summed(beta):
+    lat = from_arcs([Arc(a, b, (l,), w) for (a, b, l), w in ALIGN.items()], {3: 0.0}, 0)
+    (cand,), types = candidates([lat], max_word=2, beam=50.0)
+    (unmerged,), _ = candidates([lat], max_word=2, beam=50.0, merge=False)
+    assert cand.start.size == unmerged.start.size - 1  # the two paths of かき became one
+    model = WordModel(types)
+    wt = {tuple(t[t >= 0].tolist()): k for k, t in enumerate(types)}
+    rng = np.random.default_rng(0)
+    for sentence in ([(KA, KI)], [(KA,), (KI,)], [(KO,)]):
+        model.add(rng, [wt[w] for w in sentence])
+    exact = _exact_aligned(model, wt, beta)
+    keys = list(exact)
+    p = np.exp(np.array([exact[k] for k in keys]))
+    p /= p.sum()
+    n = 20000
+    counts = dict.fromkeys(keys, 0)
+    for _ in range(n):
+        counts[_words(cand, types, sample_words(rng, model, cand, beta))] += 1
+    assert stats.chisquare(np.array([counts[k] for k in keys]), p * n).pvalue > 1e-3
+    # the decoding takes the best path, as without merging
+    assert _words(cand, types, best_words(model, cand)) == _words(unmerged, types, best_words(model, unmerged))
+
+
+def test_no_word_begins_or_ends_inside_an_arc_of_several_syllables():
+    """こちら as one arc (the recognizer's dictionary word), then が: こ | ちら is no candidate."""
+    ko, chi, ra, ga = kana_to_syllables("こちらが")
+    lat = from_arcs([Arc(0, 1, (ko, chi, ra), -0.5), Arc(1, 2, (ga,), -0.1)], {2: 0.0}, 0)
+    assert lat.joined is not None and lat.joined.sum() == 2
+    (cand,), types = candidates([lat], max_word=4, beam=50.0)
+    words = {tuple(int(s) for s in types[w] if s >= 0) for w in cand.wtype[:cand.offsets[-2]]}
+    assert words == {(ko, chi, ra), (ga,), (ko, chi, ra, ga)}
+    (split,), types = candidates([lat], max_word=4, beam=50.0, whole_arcs=False)
+    assert (ko,) in {tuple(int(s) for s in types[w] if s >= 0) for w in split.wtype[:split.offsets[-2]]}
+
+
 def test_remembered_base_measure_follows_the_spelling_model():
     """``add`` reuses the p0 the sampler computed only while the spelling model is unchanged."""
     cand, types, model, wt = _tiny_model()

@@ -1,7 +1,9 @@
 """Syllable lattices: a DAG of syllable arcs with log-scores, one form on the host, one batched.
 
 A ``Lattice`` has one syllable per arc, start node 0 and nodes in topological order
-(``src < dst``); ``final`` holds each node's log final weight (-inf where not final).
+(``src < dst``); ``final`` holds each node's log final weight (-inf where not final), and
+``joined`` marks the nodes inside an arc of several syllables, where no word may begin or end
+(the recognizer's dictionary held that unit whole: ``こちら``, ``けいじょ``).
 Readers build it with ``from_arcs``, which accepts what recognizers write (arcs of several
 syllables, marker arcs that carry none) and checks what they must not (cycles, missing states,
 NaN weights). ``LatticeBatch`` is the padded array form for batched JAX code.
@@ -23,6 +25,7 @@ class Lattice(NamedTuple):
     label: np.ndarray   # [A] int32 syllable id
     score: np.ndarray   # [A] float32 log-score (higher is better)
     final: np.ndarray   # [N] float32 log final weight, -inf where not final
+    joined: np.ndarray | None = None  # [N] bool: inside a multi-syllable arc (None: no such node)
 
     @property
     def n_nodes(self) -> int:
@@ -74,10 +77,11 @@ def from_arcs(arcs: Sequence[Arc], finals: dict[int, float], start: int, *, path
     nodes = {start, *finals} | {a.src for a in arcs} | {a.dst for a in arcs}
     if _topological_order(arcs, nodes) is None:
         raise SpcoaError("the lattice has a cycle (expected a DAG)", path=path, line=_cycle_line(arcs))
-    arcs = _expand(arcs, max(nodes) + 1)
+    fresh = max(nodes) + 1
+    arcs = _expand(arcs, fresh)
     order = _topological_order(arcs, nodes | {a.dst for a in arcs})
     out_arcs, final = _remove_markers(arcs, finals, order)
-    lat = _trim(out_arcs, final, start)
+    lat = _trim(out_arcs, final, start, fresh)
     if lat is None or (lat.src.size == 0 and not allow_empty):
         raise SpcoaError("empty utterance: no path from the start to a final state carries a syllable",
                          path=path)
@@ -146,8 +150,9 @@ def _remove_markers(arcs, finals, order):
     return out, final
 
 
-def _trim(out, final, start) -> Lattice | None:
-    """Keep what lies on a path from ``start`` to a final node; renumber in topological order."""
+def _trim(out, final, start, fresh) -> Lattice | None:
+    """Keep what lies on a path from ``start`` to a final node; renumber in topological order
+    (nodes from ``fresh`` on are those ``_expand`` made: ``joined``)."""
     order = []
     seen = set()
     stack = [(start, False)]
@@ -174,8 +179,9 @@ def _trim(out, final, start) -> Lattice | None:
     rows.sort()
     arr = np.array(rows, np.float64).reshape(-1, 4)
     fin = np.array([final[n] for n in keep], np.float32)
+    joined = np.array([n >= fresh for n in keep], bool)
     return Lattice(arr[:, 0].astype(np.int32), arr[:, 1].astype(np.int32), arr[:, 2].astype(np.int32),
-                   arr[:, 3].astype(np.float32), fin)
+                   arr[:, 3].astype(np.float32), fin, joined if joined.any() else None)
 
 
 def best_path(lat: Lattice) -> list[int]:

@@ -82,7 +82,7 @@ def _pick(files: dict[str, Path], fmt: str, number: int, folder: Path) -> Path:
 
 
 def read_lattice_folder(folder, *, fmt: str = "auto", encoding: str | None = None,
-                        weights: str = "loglik") -> LatticeCorpus:
+                        weights: str = "cost") -> LatticeCorpus:
     """Every utterance of a lattice folder, in ``fstlist.txt``'s order or by number.
 
     ``fmt``: one of ``FORMATS``. An utterance with no syllable is kept as an empty lattice,
@@ -108,7 +108,7 @@ def read_lattice_folder(folder, *, fmt: str = "auto", encoding: str | None = Non
     return LatticeCorpus(lattices, files, FSTLIST if listed.is_file() else "file numbers")
 
 
-def read_lattice_dir(folder, *, encoding: str | None = None, weights: str = "loglik",
+def read_lattice_dir(folder, *, encoding: str | None = None, weights: str = "cost",
                      fmt: str = "auto") -> list[Lattice]:
     """The lattices of :func:`read_lattice_folder`."""
     return read_lattice_folder(folder, fmt=fmt, encoding=encoding, weights=weights).lattices

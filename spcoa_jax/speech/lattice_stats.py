@@ -24,15 +24,19 @@ def lattice_statistics(lattices: Sequence[Lattice], references=None) -> dict:
     """Pooled over the corpus: nodes and arcs per utterance, the arc log-scores' mean, sd and
     quantiles; with ``references`` (each utterance's spoken syllables) also per spoken syllable,
     and the Viterbi and oracle paths' syllable error rates. Lattices hold one syllable per arc
-    (a reader splits an arc of several syllables), so "arcs" counts syllable arcs."""
+    (a reader splits an arc of several syllables), so "arcs" counts syllable arcs;
+    ``multi_syllable_arc_share`` is the share of them that came from such a split."""
     if not lattices:
         raise SpcoaError("no lattices to describe", key="lattices")
     nodes = np.array([l.n_nodes for l in lattices], np.float64)
     arcs = np.array([l.src.size for l in lattices], np.float64)
     scores = np.concatenate([l.score for l in lattices]).astype(np.float64)
     scores = scores[np.isfinite(scores)]
+    # a syllable arc of a file's multi-syllable arc starts or ends at a joined node
+    within = sum(int((l.joined[l.src] | l.joined[l.dst]).sum()) for l in lattices if l.joined is not None)
     out = {"utterances": len(lattices), "nodes_per_utterance": float(nodes.mean()),
            "arcs_per_utterance": float(arcs.mean()),
+           "multi_syllable_arc_share": within / max(float(arcs.sum()), 1.0),
            "arc_score_mean": float(scores.mean()) if scores.size else float("nan"),
            "arc_score_sd": float(scores.std()) if scores.size else float("nan"),
            **{f"arc_score_q{round(100 * q):02d}": float(np.quantile(scores, q)) if scores.size

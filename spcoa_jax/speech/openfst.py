@@ -3,8 +3,10 @@
 One file per utterance: ``src dst isym osym [weight]`` arc lines and ``state [weight]`` final
 lines; labels are symbol names (or ids) of a table ``isyms.txt`` (``<eps> 0``, ``<phi> 1``, …).
 A label is one syllable or several (a recognizer with a word dictionary); ``<s>``, ``<sp>``,
-``</s>``, ``<eps>`` carry none. Julius weights are log-likelihoods (``weights="loglik"``);
-ordinary FSTs hold costs, -log p (``weights="cost"``). The binary format is read by
+``</s>``, ``<eps>`` carry none. Weights are costs, -log p (``weights="cost"``, OpenFST's
+tropical convention and how latticelm reads the authors' Julius lattices: read so, their Viterbi
+path errs on 30 % of the dev folder's syllables, read as log-likelihoods (``"loglik"``) on 37 %).
+The binary format is read by
 :mod:`~spcoa_jax.speech.openfst_binary`, a folder of lattices by
 :mod:`~spcoa_jax.speech.lattice_folder`.
 """
@@ -21,7 +23,7 @@ from spcoa_jax.speech.textio import read_lines, write_text_atomic
 SYMBOLS_FILE = "isyms.txt"
 _SILENT = {*MARKERS, "<eps>", "<phi>"}
 SIGN = {"loglik": 1.0, "cost": -1.0}
-"""Score = sign * weight: Julius's weights are log-likelihoods, an ordinary FST's costs."""
+"""Score = sign * weight: an FST's weights are costs; ``loglik`` reads them as log-likelihoods."""
 
 
 def label_syllables(name: str, path=None, line: int | None = None) -> tuple[int, ...]:
@@ -61,7 +63,7 @@ def _weight(token, sign, path, line):
 
 
 def read_openfst(path, symbols: dict | None = None, *, encoding: str | None = None,
-                 weights: str = "loglik", allow_empty: bool = False) -> Lattice:
+                 weights: str = "cost", allow_empty: bool = False) -> Lattice:
     """One OpenFST text lattice. ``symbols`` from ``read_symbols`` (None: labels are kana)."""
     sign = SIGN[weights]
     arcs, finals = [], {}
@@ -102,8 +104,9 @@ def _check_states(arcs, finals, path):
                              path=path, line=a.line)
 
 
-def write_openfst(path, lattice: Lattice, *, weights: str = "loglik", encoding: str = "utf-8") -> None:
-    """Write a lattice as OpenFST text with kana labels (input and output label alike)."""
+def write_openfst(path, lattice: Lattice, *, weights: str = "cost", encoding: str = "utf-8") -> None:
+    """Write a lattice as OpenFST text with kana labels (input and output label alike), one
+    syllable an arc: ``joined`` (where words may not break) is not written."""
     sign = SIGN[weights]
     lines = [f"{s} {d} {KANA[l]} {KANA[l]} {sign * w:.6g}"
              for s, d, l, w in zip(lattice.src, lattice.dst, lattice.label, lattice.score)]

@@ -7,7 +7,7 @@ number of states and number of arcs, the last 0 when not counted), the input and
 tables when flags 1 and 2 say so, then per state its final weight (float32, +inf where not
 final), its int64 number of arcs and the arcs (int32 ilabel, int32 olabel, float32 weight,
 int32 nextstate). Labels are ids of a symbol table (``isyms.txt``, or the one in the file);
-weights are read like the text format's (``weights="loglik"`` for Julius's lattices).
+weights are read like the text format's (costs unless ``weights="loglik"``).
 """
 
 from __future__ import annotations
@@ -152,7 +152,7 @@ def read_fst_file(path) -> BinaryFst:
                      np.zeros(0, np.int32), arcs, isymbols)
 
 
-def read_fst_binary(path, symbols: dict | None = None, *, weights: str = "loglik",
+def read_fst_binary(path, symbols: dict | None = None, *, weights: str = "cost",
                     allow_empty: bool = False) -> Lattice:
     """One binary OpenFST lattice; labels through ``symbols`` (``read_symbols``) or, without
     them, the input symbol table the file holds."""
@@ -175,8 +175,9 @@ def read_fst_binary(path, symbols: dict | None = None, *, weights: str = "loglik
 
 
 def write_fst_binary(path, lattice: Lattice, *, arc_type: str = "standard",
-                     weights: str = "loglik") -> None:
-    """Write a lattice as a binary vector FST labelled with the ids of ``write_symbols``."""
+                     weights: str = "cost") -> None:
+    """Write a lattice as a binary vector FST labelled with the ids of ``write_symbols``, one
+    syllable an arc (``joined`` is not written, as in ``write_openfst``)."""
     if arc_type not in ARC_TYPES:
         raise SpcoaError(f"arc type {arc_type!r}, expected one of {', '.join(ARC_TYPES)}",
                          path=path)

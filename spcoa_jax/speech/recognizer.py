@@ -7,7 +7,11 @@ and phonetic confusions, plus alternatives that change the path's length: a skip
 merges two syllables into one, and a detour through an extra syllable. Arc scores are log
 posteriors over the arcs leaving a node; the heard syllable earns ``margin`` and every arc a
 Gumbel draw of scale ``temperature``, so the 1-best (Viterbi) path errs more than the lattice's
-best path. Calibrated on Julius (``albertB``): see ``channel``.
+best path. Then, like a real word graph, every node but the start is held at ``alignments``
+nearby times (``align``): each arc joins a copy of its source to the same copy of its
+destination, or to another (``p_cross``), plus one more with ``p_extra``, its score moved by the
+destination copy's ``jitter``; and, as Julius's are, the scores are not normalized (``offset``
+per arc). Calibrated on Julius (``albertB``): see ``channel``.
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from spcoa_jax.speech.lattice import Lattice, LatticeBatch, best_path, unstack
+from spcoa_jax.host_rng import host_rng
+from spcoa_jax.speech.lattice import Arc, Lattice, LatticeBatch, best_path, from_arcs, unstack
 from spcoa_jax.speech.syllables import PHONEMES, S, VOWELS
 
 K = 3
@@ -36,18 +41,25 @@ class Channel(NamedTuple):
     p_detour: float     # a path through one extra syllable is present
     margin: float       # score advantage of the heard syllable
     temperature: float  # Gumbel scale of the arc scores
+    alignments: int = 1     # copies of each node (times a word graph holds a boundary at)
+    p_cross: float = 0.0    # an arc leads to another copy of its destination than its source's
+    p_extra: float = 0.0    # an arc also leads to one more copy
+    jitter: float = 0.0     # sd of a destination copy's score shift
+    offset: float = 0.0     # added to every arc score (a recognizer's scores are not normalized)
 
 
 def channel(noise: float = 1.0) -> Channel:
     """The calibrated default, with every error rate scaled by ``noise`` (1 = Julius-like).
 
-    At ``noise=1`` the lattice's best path errs on about as many syllables of
-    ``albertB_gold.txt`` as the real path through Julius's lattices, with Julius's mix of
-    substitutions and deletions; the 1-best errs more (history: docs/log.md).
+    At ``noise=1`` the lattices look like Julius's of the albert-B dev folder
+    (``spcoa segment --stats``): their best path errs on 18 % of the syllables, their Viterbi
+    path on 30 %; they hold ~7 nodes and ~17 arcs per spoken syllable, and their arc scores have
+    Julius's median and 5-95 % range (history: docs/log.md).
     """
     p = lambda x: float(np.clip(x * noise, 0.0, 0.95))
     return Channel(p_del=p(0.07), p_ins=p(0.0), p_miss=p(0.105), p_alt=p(0.6), p_skip=p(0.15),
-                   p_detour=p(0.15), margin=3.5 / max(noise, 1e-3), temperature=1.0)
+                   p_detour=p(0.15), margin=3.4 / max(noise, 1e-3), temperature=1.0,
+                   alignments=9, p_cross=0.3, p_extra=0.15, jitter=1.0, offset=3.6)
 
 
 _ONSET_GROUPS = ("k g ky gy", "s z sh j ch ts", "t d ch ts n r", "m n N ny my", "b p m f h w by py my hy",
@@ -164,7 +176,39 @@ def recognize(key, utterances: Sequence[Sequence[int]], ch: Channel | None = Non
     n_heard = 2 * L if ch.p_ins > 0 else L
     log_conf = jnp.log(jnp.asarray(confusion, jnp.float32))
     arrays = _simulate_batch(key, jnp.asarray(syl), jnp.asarray(length), log_conf,
-                             Channel(*map(jnp.float32, ch)), n_heard)
+                             Channel(*map(jnp.float32, ch[:8])), n_heard)
     batch = LatticeBatch(*(np.asarray(a) for a in arrays))
     lattices = unstack(batch)
+    if ch.alignments > 1 or ch.offset:
+        rng = host_rng(jax.random.bits(jax.random.fold_in(key, 1), (4,), jnp.uint32))
+        lattices = [align(rng, l, ch) for l in lattices]
     return Recognition(lattices, [best_path(l) for l in lattices], batch)
+
+
+def align(rng: np.random.Generator, lat: Lattice, ch: Channel) -> Lattice:
+    """The lattice with every node but the start held at ``ch.alignments`` copies (a word graph's
+    nearby boundary times) and ``ch.offset`` added to every arc score (see the module's text).
+    Copies of node n >= 1 are 1 + (n - 1) A + a, so the order stays topological."""
+    A = int(ch.alignments)
+    n = lat.n_nodes
+    copies = np.where(np.arange(n) == 0, 1, A)
+    first = np.concatenate([[0], 1 + (np.arange(1, n) - 1) * A])
+    shift = ch.jitter * rng.standard_normal((n, A))
+    # one row per (arc, copy of its source): the same copy of the destination, or another
+    arc = np.repeat(np.arange(lat.src.size), copies[lat.src])
+    a = np.arange(arc.size) - np.repeat(np.cumsum(copies[lat.src]) - copies[lat.src], copies[lat.src])
+    u = rng.random((arc.size, 3))
+    b = np.where((lat.src[arc] == 0) | (u[:, 0] < ch.p_cross), (u[:, 1] * A).astype(int) % A, a % A)
+    extra = u[:, 2] < ch.p_extra
+    b2 = (b + 1 + rng.integers(0, max(A - 1, 1), arc.size)) % A
+    arc, a, b = np.concatenate([arc, arc[extra]]), np.concatenate([a, a[extra]]), np.concatenate([b, b2[extra]])
+    src, dst = lat.src[arc], lat.dst[arc]
+    score = lat.score[arc] + shift[dst, b] + ch.offset
+    final = np.full(1 + (n - 1) * A, -np.inf, np.float32)
+    fin = np.flatnonzero(np.isfinite(lat.final))
+    for f in fin:
+        final[first[f]:first[f] + copies[f]] = lat.final[f]
+    arcs = [Arc(int(first[s] + x), int(first[d] + y), (int(l),), float(w))
+            for s, d, x, y, l, w in zip(src, dst, a, b, lat.label[arc], score)]
+    return from_arcs(arcs, {int(k): float(final[k]) for k in np.flatnonzero(np.isfinite(final))}, 0,
+                     allow_empty=True)

@@ -50,7 +50,9 @@ class Segmentation(NamedTuple):
 
 class Candidates(NamedTuple):
     """An utterance's candidate words (lattice paths, grouped by end node) and the end of the
-    utterance as one pseudo-word per final node, from it to the extra node ``F`` = n_nodes."""
+    utterance as one pseudo-word per final node, from it to the extra node ``F``. Nodes are the
+    lattice's word boundaries (start, final, and where a candidate begins or ends), renumbered
+    in order: F of them."""
     start: np.ndarray     # [P] node where the word starts
     end: np.ndarray       # [P] node where it ends (sorted; the EOS pseudo-words end at F)
     ac: np.ndarray        # [P] summed arc log-scores (the final weight for EOS)
@@ -69,11 +71,15 @@ class Candidates(NamedTuple):
     end_code: np.ndarray  # [P] sorted end * (Q + 1) + inverse of the real words
     end_order: np.ndarray  # [P] the word of each ``end_code``
     arcs: np.ndarray      # [P, max_word] each word's arcs (indices into the lattice), -1 padded
+    best_ac: np.ndarray   # [P] the best path's summed log-score (``ac`` sums over paths: merged)
+    member_of: np.ndarray | None  # [M] the candidate of each merged path (None: nothing merged)
+    member_ac: np.ndarray | None  # [M] and that path's summed log-score
 
 
-def _enumerate(lat: Lattice, max_word: int, beam: float):
+def _enumerate(lat: Lattice, max_word: int, beam: float, whole_arcs: bool = True):
     """All paths of 1..max_word arcs: (start, end, ac, syllables [P, max_word] -1 padded,
-    arcs [P, max_word] -1 padded: the arcs' indices in ``lat``)."""
+    arcs [P, max_word] -1 padded: the arcs' indices in ``lat``). ``whole_arcs``: no path starts
+    or ends at a ``joined`` node (inside a recognizer's multi-syllable arc)."""
     order = np.argsort(lat.src, kind="stable")
     src, dst, lab, sc = lat.src[order], lat.dst[order], lat.label[order], lat.score[order].astype(float)
     outdeg = np.bincount(src, minlength=lat.n_nodes)
@@ -99,7 +105,11 @@ def _enumerate(lat: Lattice, max_word: int, beam: float):
         keep = ac >= best[start] - beam
         start, end, ac, syl, arcs = start[keep], end[keep], ac[keep], syl[keep], arcs[keep]
         levels.append((start, end, ac, syl, arcs))
-    return [np.concatenate(x) for x in zip(*levels)]
+    out = [np.concatenate(x) for x in zip(*levels)]
+    if whole_arcs and lat.joined is not None:
+        ok = ~lat.joined[out[0]] & ~lat.joined[out[1]]
+        out = [x[ok] for x in out]
+    return out
 
 
 def _viterbi(lat: Lattice):
@@ -113,13 +123,56 @@ def _viterbi(lat: Lattice):
     return best, depth
 
 
-def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0):
-    """Every utterance's ``Candidates`` and the shared table of word types [W, max_word]."""
-    paths = [_enumerate(l, max_word, beam) for l in lattices]
+def _merge_paths(start, end, ac, wt, arcs, n_types: int):
+    """One candidate per (start, end, word type), the arcs those of the best path: (start, end,
+    ac, wt, arcs, best_ac, member_of, member_ac), ``ac`` the paths' summed likelihood. A real
+    lattice holds the same syllables at many alignments (the dev folder's 13,000 paths a
+    lattice are 1,200 words)."""
+    code = (start.astype(np.int64) * (end.max() + 1) + end) * (n_types + 1) + wt
+    order = np.lexsort((-ac, code))
+    code, sorted_ac = code[order], ac[order]
+    new = np.r_[True, code[1:] != code[:-1]]
+    if new.all():
+        return start, end, ac, wt, arcs, ac, None, None
+    head = np.flatnonzero(new)
+    group = np.cumsum(new) - 1
+    best = sorted_ac[head]
+    keep = order[head]
+    return (start[keep], end[keep], _sum_paths(best, group, sorted_ac), wt[keep], arcs[keep],
+            best, group, sorted_ac)
+
+
+def _sum_paths(best, member_of, member_ac, scale: float = 1.0):
+    """log sum over each candidate's paths of exp(scale * their log-score)."""
+    return scale * best + np.log(np.bincount(member_of, weights=np.exp(scale * (member_ac - best[member_of])),
+                                             minlength=best.size))
+
+
+def word_scores(cand: "Candidates", scale: float) -> np.ndarray:
+    """[P] each candidate's log acoustic weight at inverse temperature × weight ``scale``: the
+    log of the sum over its paths of exp(scale · path score), as without merging."""
+    if cand.member_of is None or scale == 1.0:
+        return scale * cand.ac
+    out = scale * cand.ac
+    real = cand.offsets[-2]  # the EOS pseudo-words come last
+    out[:real] = _sum_paths(cand.best_ac[:real], cand.member_of, cand.member_ac, scale)
+    return out
+
+
+def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0,
+               whole_arcs: bool = True, merge: bool = True):
+    """Every utterance's ``Candidates`` and the shared table of word types [W, max_word].
+
+    ``merge``: paths of the same word between the same nodes are one candidate (``_merge_paths``);
+    the draws stay exact (``word_scores``). Type moves need each path (they split words along its
+    arcs)."""
+    paths = [_enumerate(l, max_word, beam, whole_arcs) for l in lattices]
     rows = np.concatenate([p[3] for p in paths]) if paths else np.zeros((0, max_word), np.int64)
-    # a word of <= 8 syllables (ids < 116) packs into one int64, so unique() is a 1-D sort
-    code = ((rows + 1) * (S + 2) ** np.arange(max_word)).sum(1)
-    _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+    if (S + 2) ** max_word < 2 ** 63:  # a word of <= 9 syllables packs into one int64: a 1-D sort
+        code = ((rows + 1) * (S + 2) ** np.arange(max_word)).sum(1)
+        _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+    else:  # the same order (most significant syllable last), sorted row-wise
+        _, first, inverse = np.unique(rows[:, ::-1], axis=0, return_index=True, return_inverse=True)
     types = rows[first]
     n_types = types.shape[0]
     pairs = spelling_pairs(types)
@@ -127,18 +180,28 @@ def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0
     for lat, (start, end, ac, syl, arcs) in zip(lattices, paths):
         wt = inverse[offset:offset + start.size]
         offset += start.size
-        n = lat.n_nodes
+        best_ac, member_of, member_ac = ac, None, None
+        if merge and start.size:
+            start, end, ac, wt, arcs, best_ac, member_of, member_ac = _merge_paths(start, end, ac, wt, arcs, n_types)
+        # the states are the nodes where a word may begin or end (not those inside an arc of
+        # several syllables): renumbered in order, they keep the forward solve small
         fin = np.flatnonzero(np.isfinite(lat.final))
+        kept = np.unique(np.concatenate([[0], start, end, fin]))
+        start, end, fin = (np.searchsorted(kept, x) for x in (start, end, fin))
+        n = kept.size
         o = np.argsort(end, kind="stable")
         utypes, uinv = np.unique(wt, return_inverse=True)
         q = utypes.size
         start = np.concatenate([start[o], fin])
         end = np.concatenate([end[o], np.full(fin.size, n)])
-        ac = np.concatenate([ac[o], lat.final[fin].astype(float)])
+        ends = lat.final[kept[fin]].astype(float)
+        ac, best_ac = np.concatenate([ac[o], ends]), np.concatenate([best_ac[o], ends])
+        if member_of is not None:  # the merged paths follow their candidates into end order
+            member_of = np.argsort(o)[member_of]
         arcs = np.concatenate([arcs[o], np.full((fin.size, max_word), -1)])
         wtype = np.concatenate([wt[o], np.full(fin.size, n_types)])
         local = np.concatenate([uinv.reshape(-1)[o], np.full(fin.size, q)])
-        v, d = _viterbi(lat)
+        v, d = (x[kept] for x in _viterbi(lat))
         cells, spelling = np.unique(pairs[utypes], return_inverse=True)
         if cells.size and cells[-1] == PAD_CELL:  # the largest id: the padding cell sorts last, at Z
             cells = cells[:-1]
@@ -151,7 +214,7 @@ def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0
                               np.concatenate([[0], np.cumsum(np.bincount(end, minlength=n + 1))]),
                               v, d, np.append(utypes, n_types), local, cell_h, cell_s, spelling.reshape(q, max_word + 1), by_type,
                               np.concatenate([[0], np.cumsum(np.bincount(local, minlength=q + 1))]),
-                              code[end_order], end_order, arcs))
+                              code[end_order], end_order, arcs, best_ac, member_of, member_ac))
     return out, types
 
 
@@ -200,9 +263,10 @@ def sample_words(rng, model: WordModel, cand: Candidates, beta: float = 1.0, amw
     fin = slice(cand.offsets[n], cand.offsets[n + 1])  # the EOS pseudo-words
     phi = np.empty(n + 1)
     phi[:n] = scale * cand.viterbi - _NATS_PER_SYLLABLE * cand.depth
-    phi[n] = np.max(phi[s[fin]] + scale * cand.ac[fin])
+    ac = word_scores(cand, scale)
+    phi[n] = np.max(phi[s[fin]] + ac[fin])
     p1, lam_ctx, lam = _factors(model, cand)
-    E = np.exp(scale * cand.ac + phi[s] - phi[e])
+    E = np.exp(ac + phi[s] - phi[e])
     Ep = E * p1[t]
     j, k, delta = _seen_pairs(model, cand)
     seen = np.unique(j[j >= 0])
@@ -230,20 +294,18 @@ def sample_words(rng, model: WordModel, cand: Candidates, beta: float = 1.0, amw
     # backward: the predecessor j of word w has weight lambda_j alpha_j p1(w) + alpha_j delta_jw;
     # p1(w) is common to all j, so without a seen bigram into w the weights are lambda_j alpha_j
     al = alpha * lam
-    into: dict[int, list[tuple[int, float]]] = {}
-    for jj, kk, dl in zip(j.tolist(), k.tolist(), delta.tolist()):
-        if jj >= 0:
-            into.setdefault(kk, []).append((jj, dl))
+    real = j >= 0
+    by_k = np.argsort(k[real], kind="stable")
+    k_into, j_into, d_into = k[real][by_k], j[real][by_k], delta[real][by_k]
     out = []
     w = fin.start + _pick(rng, alpha[fin])
     while s[w] != 0:
         lo, hi = cand.offsets[s[w]], cand.offsets[s[w] + 1]
         weights = al[lo:hi]
-        pairs = into.get(int(w))
-        if pairs is not None:
+        a, b = np.searchsorted(k_into, w), np.searchsorted(k_into, w, "right")
+        if b > a:  # seen bigrams into w
             weights = weights * p1[t[w]]
-            for jj, dl in pairs:
-                weights[jj - lo] += alpha[jj] * dl
+            np.add.at(weights, j_into[a:b] - lo, alpha[j_into[a:b]] * d_into[a:b])
         w = lo + _pick(rng, weights)
         out.append(w)
     out.reverse()
@@ -262,7 +324,7 @@ def best_words(model: WordModel, cand: Candidates, amw: float = 1.0):
     j, k, delta = _seen_pairs(model, cand)
     lam_j = np.where(j >= 0, lam_ctx[np.where(j >= 0, t[j], q)], lam_ctx[q])
     log_pair = np.log(lam_j * p1[t[k]] + delta)  # the whole p(k | j) of a seen bigram
-    log_e = amw * cand.ac + np.log(p1[t])
+    log_e = amw * cand.best_ac + np.log(p1[t])
     score = np.full(s.size, -np.inf)
     back = np.full(s.size, -1)
     best = np.full(n + 1, -np.inf)  # max over words j ending at the node of lambda_j alpha_j
@@ -277,7 +339,7 @@ def best_words(model: WordModel, cand: Candidates, amw: float = 1.0):
         back[ks] = arg[s[ks]]
         mine = (k >= lo) & (k < hi)
         for jj, kk, lp in zip(j[mine], k[mine], log_pair[mine]):
-            v = amw * cand.ac[kk] + lp + (0.0 if jj < 0 else score[jj])
+            v = amw * cand.best_ac[kk] + lp + (0.0 if jj < 0 else score[jj])
             if v > score[kk]:
                 score[kk], back[kk] = v, jj
         m = lo + int(np.argmax(np.log(lam[ks]) + score[ks]))
@@ -311,7 +373,8 @@ def _pick(rng, weights) -> int:
 
 def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float = 1.0,
           max_word: int = 8, beam: float = 6.0, anneal: int | None = None, beta0: float = 0.3,
-          resample: bool = True, decode: bool = True, type_moves: int = 0, type_every: int = 1):
+          resample: bool = True, decode: bool = True, type_moves: int = 0, type_every: int = 1,
+          whole_arcs: bool = True):
     """latticelm's blocked Gibbs sampler; returns each utterance's words (syllable tuples).
 
     ``decode``: after the last sweep, each utterance gets its most probable path and
@@ -320,7 +383,7 @@ def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float
     every ``type_every``-th sweep (0: none).
     """
     rng = host_rng(jax.random.bits(key, (4,), jnp.uint32))  # 128 bits of the key
-    cands, types = candidates(lattices, max_word, beam)
+    cands, types = candidates(lattices, max_word, beam, whole_arcs, merge=not type_moves)
     model = WordModel(types)
     moves = TypeMoves(cands, types, max_word) if type_moves else None
     anneal = max(1, iterations // 3) if anneal is None else anneal
