@@ -95,7 +95,7 @@ class Recognition(NamedTuple):
     """What the recognizer returns per utterance."""
     lattices: list[Lattice]
     one_best: list[list[int]]
-    batch: LatticeBatch
+    batch: LatticeBatch  # the noise channel's lattices, padded, before ``align`` adds the copies
 
 
 _DRAWS = 3 + (K + 4) + (K + 2) + (K + 2) * S
