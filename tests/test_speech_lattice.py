@@ -11,7 +11,7 @@ from spcoa_jax.speech.lattice import best_path, oracle_errors
 from spcoa_jax.speech.lattice_folder import read_lattice_dir
 from spcoa_jax.speech.openfst import read_openfst, write_openfst, write_symbols
 from spcoa_jax.speech.par import _pad
-from spcoa_jax.speech.recognizer import channel, confusion_matrix, recognize
+from spcoa_jax.speech.recognizer import align, channel, confusion_matrix, recognize
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_kana, vowel
 
 
@@ -101,6 +101,25 @@ def test_recognizer_is_calibrated_on_julius(julius_path):
     assert np.mean(oracle) + 0.08 < np.mean(one_best) < np.mean(oracle) + 0.2
     # paths of different lengths exist: the lattice is not a sausage
     assert any(len(set(_lengths(l))) > 1 for l in r.lattices)
+
+
+def test_alignment_copies_keep_the_strings_and_their_scores():
+    """One copy without jitter or offset is the lattice itself; an offset moves every arc by it;
+    9 copies without jitter hold several times the nodes, the same best path and oracle."""
+    words = [kana_to_syllables(w) for w in ("ここが", "きょうゆうせき", "です")]
+    (lat,) = recognize(jax.random.key(3), [[s for w in words for s in w]],
+                       channel()._replace(alignments=1, offset=0.0)).lattices
+    rng = np.random.default_rng(0)
+    same = align(rng, lat, channel()._replace(alignments=1, offset=0.0, jitter=0.0))
+    for a, b in zip(lat, same):
+        np.testing.assert_array_equal(a, b)
+    shifted = align(rng, lat, channel()._replace(alignments=1, offset=2.5, jitter=0.0))
+    np.testing.assert_allclose(shifted.score, lat.score + 2.5, rtol=1e-6)
+    copied = align(rng, lat, channel()._replace(jitter=0.0, offset=0.0))
+    assert copied.n_nodes > 4 * lat.n_nodes
+    assert best_path(copied) == best_path(lat)
+    ref = [s for w in words for s in w]
+    assert oracle_errors(copied, ref) == oracle_errors(lat, ref)
 
 
 def _lengths(lat):

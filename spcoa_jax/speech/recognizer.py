@@ -199,7 +199,7 @@ def align(rng: np.random.Generator, lat: Lattice, ch: Channel) -> Lattice:
     a = np.arange(arc.size) - np.repeat(np.cumsum(copies[lat.src]) - copies[lat.src], copies[lat.src])
     u = rng.random((arc.size, 3))
     b = np.where((lat.src[arc] == 0) | (u[:, 0] < ch.p_cross), (u[:, 1] * A).astype(int) % A, a % A)
-    extra = u[:, 2] < ch.p_extra
+    extra = (u[:, 2] < ch.p_extra) & (A > 1)  # one more copy: another than ``b``
     b2 = (b + 1 + rng.integers(0, max(A - 1, 1), arc.size)) % A
     arc, a, b = np.concatenate([arc, arc[extra]]), np.concatenate([a, a[extra]]), np.concatenate([b, b2[extra]])
     src, dst = lat.src[arc], lat.dst[arc]
