@@ -176,10 +176,10 @@ def recognize(key, utterances: Sequence[Sequence[int]], ch: Channel | None = Non
     n_heard = 2 * L if ch.p_ins > 0 else L
     log_conf = jnp.log(jnp.asarray(confusion, jnp.float32))
     arrays = _simulate_batch(key, jnp.asarray(syl), jnp.asarray(length), log_conf,
-                             Channel(*map(jnp.float32, ch[:8])), n_heard)
+                             Channel(*map(jnp.float32, ch)), n_heard)
     batch = LatticeBatch(*(np.asarray(a) for a in arrays))
     lattices = unstack(batch)
-    if ch.alignments > 1 or ch.offset:
+    if ch.alignments > 1 or ch.jitter or ch.offset:  # else ``align`` would change nothing
         rng = host_rng(jax.random.bits(jax.random.fold_in(key, 1), (4,), jnp.uint32))
         lattices = [align(rng, l, ch) for l in lattices]
     return Recognition(lattices, [best_path(l) for l in lattices], batch)
@@ -198,7 +198,7 @@ def align(rng: np.random.Generator, lat: Lattice, ch: Channel) -> Lattice:
     arc = np.repeat(np.arange(lat.src.size), copies[lat.src])
     a = np.arange(arc.size) - np.repeat(np.cumsum(copies[lat.src]) - copies[lat.src], copies[lat.src])
     u = rng.random((arc.size, 3))
-    b = np.where((lat.src[arc] == 0) | (u[:, 0] < ch.p_cross), (u[:, 1] * A).astype(int) % A, a % A)
+    b = np.where((lat.src[arc] == 0) | (u[:, 0] < ch.p_cross), (u[:, 1] * A).astype(int), a)
     extra = (u[:, 2] < ch.p_extra) & (A > 1)  # one more copy: another than ``b``
     b2 = (b + 1 + rng.integers(0, max(A - 1, 1), arc.size)) % A
     arc, a, b = np.concatenate([arc, arc[extra]]), np.concatenate([a, a[extra]]), np.concatenate([b, b2[extra]])

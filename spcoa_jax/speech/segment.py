@@ -148,7 +148,7 @@ def _sum_paths(best, member_of, member_ac, scale: float = 1.0):
                                              minlength=best.size))
 
 
-def word_scores(cand: "Candidates", scale: float) -> np.ndarray:
+def word_scores(cand: Candidates, scale: float) -> np.ndarray:
     """[P] each candidate's log acoustic weight at inverse temperature × weight ``scale``: the
     log of the sum over its paths of exp(scale · path score), as without merging."""
     if cand.member_of is None or scale == 1.0:
