@@ -30,7 +30,7 @@ from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
 SEGMENTATIONS = {"lattice": "latticelm", "nbest1": "1-best NPYLM", "bos": "BoS"}
 """Segmentation method -> the paper's name for it (Table V)."""
-MODELS = {"spcoa": "SpCoA", "dpm": "DPM"}
+MODELS = {"spcoa": "SpCoA", "spcoa_paper": "SpCoA as printed", "dpm": "DPM"}
 """Clustering model -> the paper's name for it (Fig. 6)."""
 _SEG_COLOUR = {"lattice": "tab:red", "nbest1": "tab:blue", "bos": "tab:green"}
 _OTHER_COLOURS = ("tab:purple", "tab:orange", "tab:brown", "tab:olive", "tab:cyan", "tab:pink")

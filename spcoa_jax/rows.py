@@ -6,7 +6,10 @@ vmapped batch depends on the batch's size, and a batch split over N devices is N
 batches: the results then differ in their last bits, which a particle filter (global
 localization especially) amplifies into different runs. So rows are always vmapped in chunks of
 one fixed size, each device runs its chunks one after another (``lax.map``), and the devices
-split the chunks (``shard_map`` over a one-axis ``Mesh``).
+split the chunks (``shard_map`` over a one-axis ``Mesh``). Independent runs (trials, seeds,
+test runs) use :func:`row_width`, fixed per backend, so a run's numbers are also the same
+whatever ``--seeds`` or ``experiment.batch`` put beside it; a row's result does not depend on
+its place in a chunk.
 """
 
 from __future__ import annotations
@@ -18,6 +21,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+
+def row_width() -> int:
+    """The chunk of independent runs: 1 on CPU, where a run's particle axis already fills the
+    cores (4 runs vmapped took as long as 4 one after another), 8 on an accelerator, which a
+    single run of 1,000 particles leaves idle. Fixed, because the width is part of a run's
+    numbers."""
+    return 1 if jax.default_backend() == "cpu" else 8
 
 
 def run_rows(fn, *args, chunk: int, shared=(), **static):
@@ -49,7 +60,8 @@ def _program(fn, chunk: int, static: tuple, mesh: Mesh):
     row = functools.partial(fn, **dict(static))
 
     def per_device(args, shared):
-        return jax.lax.map(lambda r: row(*r, *shared), args, batch_size=chunk)
+        return jax.lax.map(lambda r: row(*r, *shared), args,
+                           batch_size=chunk if chunk > 1 else None)
 
     # check_vma=False: the rows never communicate, and MCL's scan carries mix values that vary
     # across devices with constants that do not, which the check would reject.

@@ -72,3 +72,25 @@ def test_segment_reads_binaries_on_request(tmp_path, capsys):
     assert runs["auto"]["lattices"] == {"utterances": 4, "order": "fstlist.txt", "txt": 4}
     assert runs["fst"]["lattices"] == {"utterances": 4, "order": "fstlist.txt", "fst": 4}
     assert runs["fst"]["PAR_sentence"] == runs["auto"]["PAR_sentence"]
+
+
+def test_a_seed_gives_the_same_numbers_alone_and_beside_others(tmp_path, capsys):
+    """``spcoa learn`` and ``spcoa segment``: seed 1 of ``--seeds 2`` is ``--seeds 1
+    --seed-offset 1``, number for number."""
+    f = _files(tmp_path)
+    learn = ("learn", "--positions", str(f / "p.txt"), "--sentences", str(f / "s.txt"),
+             "--labels", str(f / "l.txt"), "--chains", "2", "--iterations", "3", "--json")
+    _, both = _run(capsys, *learn, "--seeds", "2")
+    _, alone = _run(capsys, *learn, "--seeds", "1", "--seed-offset", "1")
+    assert alone["seed_offset"] == 1 and len(both["per_seed"]["ARI_C"]) == 2
+    for k, v in alone["per_seed"].items():
+        assert v == both["per_seed"][k][1:], k
+    write_symbols(tmp_path / "isyms.txt")
+    for k, kana in enumerate(SENTENCES):
+        write_openfst(tmp_path / f"{k:03d}.txt", chain(kana_to_syllables(kana.replace(" ", "")), -1.0))
+    (tmp_path / "reference.txt").write_text("\n".join(SENTENCES) + "\n")
+    segment = ("segment", "--lattices", str(tmp_path), "--reference",
+               str(tmp_path / "reference.txt"), "--iterations", "3", "--json")
+    _, both = _run(capsys, *segment, "--seeds", "3")
+    _, alone = _run(capsys, *segment, "--seeds", "1", "--seed-offset", "1")
+    assert both["per_seed"]["PAR_sentence"][1:2] == alone["per_seed"]["PAR_sentence"]

@@ -278,3 +278,26 @@ def jax_tree(theta):
     import jax.numpy as jnp
 
     return jax.tree.map(jnp.asarray, theta)
+
+
+def test_the_paper_model_hears_names_as_eq_23_prints_them():
+    """``<method>_spcoa_paper`` runs weight particles by the joint with ε = 0 whatever the
+    config says; the engine's runs as ``mcl.speech_likelihood`` and ``mcl.speech_epsilon``."""
+    from spcoa_jax.experiments.pipeline import speech_term
+
+    c = cfg.with_value(cfg.Config(), "mcl.speech_epsilon", 0.5)
+    assert speech_term(c, "lattice_spcoa_paper") == (0.0, False)
+    assert speech_term(c, "lattice_spcoa") == (0.5, True)
+    c = cfg.with_value(c, "mcl.speech_likelihood", "joint")
+    assert speech_term(c, "bos_spcoa") == (0.5, False)
+
+
+def test_development_trials_lie_apart_from_the_evaluation_trials():
+    from spcoa_jax.experiments.runner import trial_range
+
+    c = cfg.with_value(cfg.Config(), "experiment.trials", 3)
+    assert trial_range(c) == range(0, 3)
+    dev = cfg.with_value(c, "experiment.first_trial", cfg.DEV_FIRST_TRIAL)
+    assert trial_range(dev) == range(1000, 1003)
+    with pytest.raises(SpcoaError, match="experiment.first_trial"):
+        cfg.with_value(c, "experiment.first_trial", -1)

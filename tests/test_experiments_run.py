@@ -1,6 +1,6 @@
 """``spcoa run`` end to end on a tiny SIGVerseV2 config: the result-folder contract, a kill and
-resume that reproduces an uninterrupted run (resumed with one learning thread, run with two),
-and identical numbers on 1 and 4 devices.
+resume that reproduces an uninterrupted run (resumed with one learning thread and two trials a
+batch, run with two threads and one), and identical numbers on 1 and 4 devices.
 
 Each run is a subprocess (a kill must be a real SIGINT; the device count is fixed at JAX start);
 they share a persistent compilation cache so only the first pays for compiling.
@@ -165,9 +165,11 @@ def test_kill_and_resume_on_one_device_reproduces_the_uninterrupted_run_on_four(
     assert proc.returncode == 130, err[-2000:]
     partial = _numbers(out)
     assert 1 <= len(partial) < len(_numbers(reference)), "the kill came too late to test resuming"
-    # resumed on one thread: the numbers do not depend on experiment.workers (default 2)
-    done = subprocess.run(_command(config, out) + ["--set", "experiment.workers=1"], env=_env(tmp),
-                          capture_output=True, text=True, timeout=1800)
+    # resumed on one thread, two trials a batch: the numbers depend on neither
+    # experiment.workers (default 2) nor experiment.batch (1 in the reference run)
+    done = subprocess.run(_command(config, out) + ["--set", "experiment.workers=1",
+                                                   "--set", "experiment.batch=2"],
+                          env=_env(tmp), capture_output=True, text=True, timeout=1800)
     assert done.returncode == 0, done.stderr[-3000:]
     assert _numbers(out) == _numbers(reference)
     assert json.loads((out / "summary.json").read_text()) == \
@@ -183,7 +185,3 @@ def test_other_config_in_the_same_folder_is_refused(tiny):
     done = subprocess.run(_command(config, reference) + ["--set", "gibbs.iterations=4"],
                           env=_env(tmp), capture_output=True, text=True, timeout=300)
     assert done.returncode == 2 and "gibbs.iterations" in done.stderr
-    # the batch is the width of the vmapped MCL chunks, which can change the numbers
-    done = subprocess.run(_command(config, reference) + ["--set", "experiment.batch=2"],
-                          env=_env(tmp), capture_output=True, text=True, timeout=300)
-    assert done.returncode == 2 and "experiment.batch" in done.stderr

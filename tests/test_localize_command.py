@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from spcoa_jax.localize.concept_mcl import known_word_counts, speech_evidence, utterances
-from spcoa_jax.localize.problem import Problem, arrays_only, pad, stack
-from spcoa_jax.localize.run import summarize
+from spcoa_jax.localize.problem import (Problem, arrays_only, length_groups, pad, padded_steps,
+                                        stack)
+from spcoa_jax.localize.run import localize_rows, summarize
 from spcoa_jax.robot.sensor import beam_skip, likelihood_field, likelihood_field_params, make_sensor
 from spcoa_jax.robot.motion import make_noise
-from spcoa_jax.localize.mcl import mcl, particles_at
+from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
 from spcoa_jax.robot.grid import make_grid
 from spcoa_jax.world.stream import Stream
 
@@ -47,6 +48,31 @@ def test_stack_pads_to_the_longest_and_keeps_text_apart():
     assert batch.stream.u.shape == (2, 9, 3)
     assert batch.valid.sum(axis=1).tolist() == [6, 9]
     assert batch.test_sentences == [("a", "b"), ("a", "b")]
+
+
+def test_a_run_pads_to_a_length_of_its_own():
+    assert [padded_steps(n) for n in (6, 17, 18, 19, 37, 5585, 5896)] == \
+        [6, 18, 18, 20, 40, 5632, 6144]
+    assert all(n <= padded_steps(n) <= n * 9 / 8 for n in range(1, 3000))
+    groups = length_groups([_problem(n, n) for n in (37, 40, 19, 17)])
+    assert [g.tolist() for g, _ in groups] == [[0, 1], [2], [3]]
+    assert [b.stream.u.shape[1] for _, b in groups] == [40, 20, 18]
+
+
+def test_a_run_gives_the_same_numbers_alone_and_in_a_batch():
+    """Runs of several lengths (padded apart, in groups) and their smoothed errors: run k of a
+    batch is bit for bit run k alone, wherever it sits."""
+    problems = [_problem(n, n) for n in (37, 40, 19, 17)]
+    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(jnp.arange(4))
+    static = dict(num_particles=64, config=MCLConfig(lag=4), global_start=False)
+    together = localize_rows(keys, problems, **static)
+    for k in (1, 2):
+        alone = localize_rows(keys[k:k + 1], problems[k:k + 1], **static)
+        n = problems[k].stream.u.shape[0]
+        assert together.valid[k].sum() == alone.valid[0].sum() == n
+        np.testing.assert_array_equal(together.err[k, :n], alone.err[0, :n])
+        np.testing.assert_array_equal(together.smoothed[k, :n], alone.smoothed[0, :n])
+    assert np.isfinite(together.err[together.valid]).all()
 
 
 def test_summary_ignores_padding_and_averages_trials():

@@ -258,34 +258,46 @@ def _named_places(stream, steps):
     return theta, Utterances(jnp.asarray(heard), jnp.asarray(O))
 
 
-def test_concept_proposal_recovers_where_reweighting_cannot(world, stream, model):
+def test_concept_proposal_revives_a_captured_cloud_only_where_the_belief_allows_it(world, stream, model):
     """Known answer: global MCL with 200 particles in the two-pillar room settles within a few
     scans on whichever pose its few particles explain best, in most trials the near-mirror
     image of the truth, long before the names are heard at steps 5 and 25. Reweighting by the
-    name (Algorithm 2) cannot bring back particles that are gone; the proposal puts up to half
-    of the particles where the name says at each utterance, and every trial ends on the truth."""
-    from spcoa_jax.localize.concept_mcl import (ConceptProposal, concept_log_likelihood,
-                                                concept_proposal, speech_evidence)
+    name (Algorithm 2) cannot bring back particles that are gone, and neither can the proposal
+    with importance weights against the cloud alone: its draws at the named place lie where
+    the predicted belief has no mass, so it estimates that belief's posterior, the captured
+    mode (the old 1/M weight brought every trial back, from a filter that no longer estimated
+    a posterior). A predicted belief that keeps δ = 0.05 for "the robot is anywhere" (the
+    default, :func:`~spcoa_jax.localize.concept_mcl.proposal_params`) is a belief under which
+    the named place is possible, and the proposal then brings the captured trials back. Where
+    the cloud was not captured, the proposal keeps it on the truth."""
+    from spcoa_jax.localize.concept_mcl import (concept_log_likelihood, concept_proposal,
+                                                proposal_params, speech_evidence)
 
     theta, spoken = _named_places(stream, [5, 25])
     silent = spoken._replace(heard=jnp.zeros_like(spoken.heard))  # plain MCL, one compiled scan
 
     @jax.jit
-    def final_errors(spoken, fraction):
+    def final_errors(spoken, fraction, lost):
         def run(key):
             k_init, k_run = jax.random.split(key)
             start = particles_uniform(k_init, world, 200)
+            params = proposal_params(theta, fraction, world, lost)
             _, trace = mcl(k_run, start, stream.u, stream.z, model, NOISE, grid=world,
                            extra=Partial(concept_log_likelihood, speech_evidence(theta)),
                            extra_data=spoken, propose_data=spoken,
-                           propose=Partial(concept_proposal, ConceptProposal(theta, fraction)))
+                           propose=Partial(concept_proposal, params))
             return localization_error(trace.mean, stream.x_true)[-20:].max()
         return jax.vmap(run)(jax.random.split(jax.random.key(7), 16))
 
-    plain, reweighted, proposed = (np.asarray(final_errors(s, jnp.float32(f)))
-                                   for s, f in ((silent, 0.0), (spoken, 0.0), (spoken, 0.5)))
+    plain, reweighted, proposed, defended = (
+        np.asarray(final_errors(s, jnp.float32(f), jnp.float32(d)))
+        for s, f, d in ((silent, 0.0, 0.0), (spoken, 0.0, 0.0), (spoken, 0.5, 0.0),
+                        (spoken, 0.5, 0.05)))
     assert (plain > 0.3).sum() >= 10 and (reweighted > 0.3).sum() >= 10
-    assert proposed.max() < 0.2
+    assert (proposed > 0.3).sum() >= 10 and proposed[reweighted < 0.2].max() < 0.2
+    # a belief that allows δ = 0.05 for a lost robot: the draws at the named place now carry
+    # weight and the scans confirm them (13 captured of 16 without the proposal, 0 here)
+    assert (defended > 0.3).sum() <= 2 and defended[reweighted < 0.2].max() < 0.2
 
 
 def test_misheard_name_does_not_capture_the_cloud_a_correct_one_helps(world, stream, model):
@@ -359,10 +371,10 @@ def test_concept_proposal_replaces_particles_only_where_the_cloud_disagrees(stre
     silent = jax.tree.map(lambda a: a[0], spoken)
     heard = jax.tree.map(lambda a: a[25], spoken)
     propose = jax.jit(concept_proposal)
-    assert float(propose(params, silent, jax.random.key(0), elsewhere, uniform_w)[1]) == 0.0
-    fresh, rate = propose(params, heard, jax.random.key(1), elsewhere, uniform_w)
+    assert float(propose(params, silent, jax.random.key(0), elsewhere, uniform_w).rate) == 0.0
+    fresh, _, rate = propose(params, heard, jax.random.key(1), elsewhere, uniform_w)
     assert float(rate) == pytest.approx(0.3, abs=1e-6)
-    assert float(propose(params, heard, jax.random.key(1), there, uniform_w)[1]) < 0.01
+    assert float(propose(params, heard, jax.random.key(1), there, uniform_w).rate) < 0.01
     fresh = np.asarray(fresh)
     assert stats.kstest((fresh[:, 2] + np.pi) / (2 * np.pi), "uniform").pvalue > 1e-3
     # W's 0.95 vs 0.05 for the heard word puts 95 % of the draws at its place
@@ -395,8 +407,8 @@ def test_a_shared_gate_gives_each_run_its_own_speech_terms(stream):
 
     def both(heard_r, O_r, gate):
         data = Utterances(heard_r, O_r, gate)
-        fresh, rate = concept_proposal(ConceptProposal(theta, jnp.float32(0.5)), data,
-                                       jax.random.key(3), x, jnp.full(6, -np.log(6.0)))
+        fresh, _, rate = concept_proposal(ConceptProposal(theta, jnp.float32(0.5)), data,
+                                          jax.random.key(3), x, jnp.full(6, -np.log(6.0)))
         return concept_log_likelihood(params, data, x), fresh, rate
 
     gated = jax.vmap(both, in_axes=(0, 0, None))(heard, O, jnp.bool_(True))

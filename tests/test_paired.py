@@ -23,6 +23,11 @@ def test_comparisons_are_the_sweeps_claims():
         ("lattice/dpm", "bos/dpm", ("ARI_C", "PAR_sentence", "PAR_name")),
         ("lattice/spcoa", BASELINE, ("loc_error_m", "EAR")),
         ("bos/spcoa", BASELINE, ("loc_error_m", "EAR"))]
+    # the paper's model as printed: against the DPM, and the engine's SpCoA against it
+    paper = comparisons(["bos/spcoa", "bos/spcoa_paper", "bos/dpm", BASELINE], BASELINE)
+    assert ("bos/spcoa_paper", "bos/dpm", ("ARI_C",)) in paper
+    assert ("bos/spcoa", "bos/spcoa_paper", ("ARI_C", "PAR_name", "loc_error_m", "EAR")) in paper
+    assert ("bos/spcoa_paper", BASELINE, ("loc_error_m", "EAR")) in paper
     # without the DPM or the baseline, those comparisons are gone
     assert comparisons(["lattice/spcoa", "bos/spcoa"], BASELINE) == [
         ("lattice/spcoa", "bos/spcoa", ("ARI_C", "PAR_sentence", "PAR_name"))]

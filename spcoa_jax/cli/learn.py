@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default="spcoa", choices=MODELS)
     parser.add_argument("--chains", type=int, default=64)
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--seed-offset", type=int, default=0,
+                        help="first seed (explore settings on seeds apart from the reported ones)")
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--anneal", type=int, default=0, help="sweeps of word-likelihood annealing")
     parser.add_argument("--select", default="joint", choices=SELECTIONS)
@@ -78,17 +80,20 @@ def _teaching(args):
 
 def main(args: argparse.Namespace) -> int:
     teaching_of, report = _teaching(args)
-    baseline = kmeans_report(teaching_of, args.seeds) if args.baseline == "kmeans" else None
+    baseline = (kmeans_report(teaching_of, args.seeds, args.seed_offset)
+                if args.baseline == "kmeans" else None)
     spec = model_spec(args.model, Hyper(), words=args.word_selection, sampler=args.sampler,
                       hyper_prior=args.hyper_prior, split_merge=args.split_merge,
                       switch_start=args.switch_start)
     hyper = spec.hyper
-    scores, first = learn_seeds(teaching_of, args.seeds, spec, speech=args.words,
+    scores, first = learn_seeds(teaching_of, args.seeds, spec, seed_offset=args.seed_offset,
+                                speech=args.words,
                                 segment_iterations=args.segment_iterations, chains=args.chains,
                                 iterations=args.iterations, anneal=args.anneal,
                                 select=args.select, trace=True)
     result = {"model": args.model, "words": args.words, "chains": args.chains,
-              "seeds": args.seeds, "iterations": args.iterations,
+              "seeds": args.seeds, "seed_offset": args.seed_offset,
+              "iterations": args.iterations,
               "data": args.data or args.positions or f"world:{args.world}", **report,
               "word_selection": spec.words, "sampler": spec.sampler,
               "split_merge": spec.split_merge, "switch_start": spec.switch_start,
@@ -96,7 +101,9 @@ def main(args: argparse.Namespace) -> int:
               **{k: mean_std(scores[k]) for k in ("ARI_C", "ARI_i") if scores[k]},
               "concepts_used": mean_std(scores["concepts_used"]),
               **{k: mean_std(scores[k]) for k in DIAGNOSTICS},
-              "top_words": top_words(first, hyper.L, args.top)}
+              "top_words": top_words(first, hyper.L, args.top),
+              "per_seed": {k: scores[k] for k in ("ARI_C", "ARI_i", "concepts_used")
+                           if scores[k]}}
     if scores["PAR_name"]:
         result["PAR_name"] = mean_std(scores["PAR_name"])
     if baseline is not None:

@@ -5,19 +5,16 @@ from __future__ import annotations
 
 import argparse
 import json
-from functools import partial
-
 import jax
 import jax.numpy as jnp
 
 from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.localize.concept_mcl import speech_evidence, utterances
+from spcoa_jax.localize.concept_mcl import speech_evidence
 from spcoa_jax.localize.mcl import MCLConfig
 from spcoa_jax.localize.presets import CONCEPT_MCL, SIGVERSE_V2
-from spcoa_jax.localize.problem import (arrays_only, data_problem, stack, tuned, world_problem,
-                                        world_test_problem)
-from spcoa_jax.localize.run import localize, summarize
+from spcoa_jax.localize.problem import data_problem, tuned, world_problem, world_test_problem
+from spcoa_jax.localize.run import localize_rows, summarize
 from spcoa_jax.world.spcodataset import UNITS, load_spcodataset, position_report
 
 
@@ -99,10 +96,8 @@ def main(args: argparse.Namespace) -> int:
     if (args.short_readings or args.distance_filter) and not args.data:
         raise SpcoaError("--short-readings and --distance-filter need --data (the built-in "
                          "worlds use the plain field)")
-    run = jax.vmap(partial(localize, num_particles=args.particles, config=config,
-                           global_start=args.global_start,
-                           concept_proposal=args.concept_proposal),
-                   in_axes=(0, 0, None, 0))
+    static = dict(num_particles=args.particles, config=config,
+                  global_start=args.global_start, concept_proposal=args.concept_proposal)
     theta, vocab, word_weights, positions = None, (), None, {}
     if args.concepts:
         theta, vocab, _, meta = load_theta(args.concepts)
@@ -119,17 +114,13 @@ def main(args: argparse.Namespace) -> int:
                                  tracking=not args.global_start, data=data)] * args.seeds
     knobs = dict(scan_weight=args.scan_weight, noise_scale=args.noise_scale,
                  min_explained=args.min_explained)
-    batch = stack([tuned(p, **knobs) for p in problems])
-    evidence = spoken = None
+    problems = [tuned(p, **knobs) for p in problems]
+    evidence = None
     if theta is not None:
         evidence = speech_evidence(theta, args.speech_epsilon,
                                    args.speech_likelihood == "conditional")
-        steps = batch.valid.shape[1]
-        spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *[
-            utterances(steps, t, s, vocab, word_weights)
-            for t, s in zip(batch.teach_steps, batch.test_sentences)])
-    arrays = arrays_only(batch)
-    err, err_s = run(keys, arrays, evidence, spoken)
+    teach_steps = [p.teach_steps for p in problems]
+    runs = localize_rows(keys, problems, evidence, vocab, word_weights, **static)
     result = {"source": args.world or str(args.data), "global": args.global_start,
               "particles": args.particles, "lag": args.lag, "ess_threshold": args.ess_threshold,
               "inject": args.inject, "concept_proposal": args.concept_proposal,
@@ -137,11 +128,11 @@ def main(args: argparse.Namespace) -> int:
               "test_run": bool(args.world and args.test_run), "concepts": args.concepts,
               "seed_offset": args.seed_offset, **positions,
               **{k: v for k, v in knobs.items() if v is not None},
-              **summarize(err, err_s, batch.valid, batch.teach_steps)}
+              **summarize(*runs, teach_steps)}
     if theta is not None and args.baseline:
         # the same keys: plain and concept-aided MCL see the same motion and resampling draws
         # until the first utterance (common random numbers)
-        err, err_s = run(keys, arrays, None, None)
-        result["plain"] = summarize(err, err_s, batch.valid, batch.teach_steps)
+        result["plain"] = summarize(*localize_rows(keys, problems, **static), teach_steps)
     print(json.dumps(result))
     return 0
+

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from spcoa_jax.experiments.config import load_config, with_value
+from spcoa_jax.experiments.config import DEV_FIRST_TRIAL, load_config, with_value
 from spcoa_jax.experiments.results import POSITIONS
 from spcoa_jax.experiments.runner import run_experiment
 
@@ -16,6 +16,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", help="a TOML config (configs/room.toml, ...)")
     parser.add_argument("--trials", type=int, help="override experiment.trials")
     parser.add_argument("--out", help="result folder (default experiment.out)")
+    parser.add_argument("--dev", action="store_true",
+                        help="run the development trials (from trial "
+                             f"{DEV_FIRST_TRIAL}, into experiment.out + '-dev'), where settings "
+                             "are chosen, instead of the evaluation trials reported on")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a config key, e.g. gibbs.chains=256")
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
@@ -26,7 +30,9 @@ def main(args: argparse.Namespace) -> int:
     config = load_config(args.config, args.overrides)
     if args.trials is not None:
         config = with_value(config, "experiment.trials", args.trials, where="--trials")
-    out = args.out or config.experiment.out
+    if args.dev:
+        config = with_value(config, "experiment.first_trial", DEV_FIRST_TRIAL, where="--dev")
+    out = args.out or config.experiment.out + ("-dev" if args.dev else "")
     try:
         summary = run_experiment(config, out, progress=not args.quiet)
     except KeyboardInterrupt:

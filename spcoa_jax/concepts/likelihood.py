@@ -101,6 +101,14 @@ def sample_x_given_O(key, theta: Theta, O_t, n: int):
     return theta.mu[i] + jnp.einsum("nij,nj->ni", chol[i], eps)
 
 
+def log_p_x_given_O(theta: Theta, O_t, xy):
+    """[M] log p(x_m | O_t, Θ): the density that :func:`sample_x_given_O` draws from, the
+    mixture Σ_k a_k N(x | μ_k, Σ_k) / Σ_k a_k with a = :func:`log_index_weights` (what an
+    importance weight of its draws divides by)."""
+    log_a = log_index_weights(theta, O_t)
+    return logsumexp(log_gaussian(theta, xy) + log_a, axis=-1) - logsumexp(log_a)
+
+
 def log_concept_posterior(theta: Theta, xy):
     """[M, L] log p(C = l | x_m, Θ) ∝ π_l Σ_k φ_lk N(x_m | μ_k, Σ_k)."""
     a = log_position_given_concept(theta, xy) + theta.log_pi

@@ -180,13 +180,13 @@ def kmeans_seed(seed: int, x, labels) -> KMeansScore:
                        int(chosen.k), float(ari(chosen.labels, truth, K_MAX, nb)))
 
 
-def kmeans_report(teaching_of: Callable, seeds: int) -> dict:
-    """What ``spcoa learn --baseline kmeans`` reports over seeds 0 .. seeds−1 of
+def kmeans_report(teaching_of: Callable, seeds: int, seed_offset: int = 0) -> dict:
+    """What ``spcoa learn --baseline kmeans`` reports over seeds seed_offset .. +seeds−1 of
     ``teaching_of(s)`` (a :class:`~spcoa_jax.experiments.teaching.Teaching`): ``k_true`` (its k,
     an int where every seed has the same, and ARI_C) and ``k_bic`` (k and ARI_C), each over
     seeds as ``{mean, std, n}``."""
     scores = []
-    for seed in range(seeds):
+    for seed in range(seed_offset, seed_offset + seeds):
         teaching = teaching_of(seed)
         if teaching.labels is None:
             raise SpcoaError("--baseline kmeans is scored against the ground-truth labels, "

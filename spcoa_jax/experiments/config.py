@@ -29,6 +29,9 @@ MODELS = ("spcoa", "spcoa_paper", "dpm")
 """Spatial-concept models: the engine's SpCoA (positions and words), the paper's model as printed,
 and the words-only DPM baseline (experiments/learning.py, ``model_spec``)."""
 SOURCES = ("room", "floor", "dataset")
+DEV_FIRST_TRIAL = 1000
+"""The first development trial (``spcoa run --dev``): settings are chosen on trials from here,
+apart from the evaluation trials 0 .. 999 that results are reported on."""
 POSITIONS = ("smoother", "dataset", "true")
 
 
@@ -37,6 +40,8 @@ class Experiment:
     name: str = "experiment"
     seed: int = 0            # root key = PRNGKey(seed); trial t uses fold_in(root, t)
     trials: int = 10
+    first_trial: int = 0     # the trials run: first_trial .. first_trial + trials − 1; the
+                             # evaluation trials start at 0, development ones at DEV_FIRST_TRIAL
     out: str = "results/experiment"
     batch: int = 4           # trials computed together (memory stays bounded as trials grow)
     workers: int = 2         # threads learning trials side by side (1: one after another)
@@ -141,8 +146,8 @@ _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "spe
              "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
              "mcl.max_vocab", "distributed.num_processes", "gibbs.alpha", "gibbs.gamma",
              "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
-_NON_NEGATIVE = {"speech.noise", "gibbs.anneal", "gibbs.split_merge", "mcl.lag", "mcl.ess_threshold",
-                 "mcl.concept_proposal", "mcl.speech_epsilon"}
+_NON_NEGATIVE = {"experiment.first_trial", "speech.noise", "gibbs.anneal", "gibbs.split_merge",
+                 "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}
 
 

@@ -66,7 +66,7 @@ def hear(config, key, inp, methods) -> dict[str, Heard]:
     ch = channel(config.speech.noise)
     spoken = [[s for w in ws for s in w] for ws in inp.reference]
     lattices = recognize(jax.random.fold_in(key, RECOGNIZE), spoken, ch).lattices
-    test = [kana_to_syllables("".join(s.split())) for s in inp.problem.test_sentences]
+    test = [kana_to_syllables("".join(s.split())) for s in inp.test.test_sentences]
     test_best = [best_path(l) for l in recognize(jax.random.fold_in(key, HEAR), test, ch).lattices]
     out = {}
     for method in methods:

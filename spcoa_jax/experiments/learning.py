@@ -109,10 +109,11 @@ def _rhat(trace) -> float:
 
 
 def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelSpec, *,
-                speech: str = TRANSCRIPTS, segment_iterations: int = 100,
+                seed_offset: int = 0, speech: str = TRANSCRIPTS, segment_iterations: int = 100,
                 **fit_options) -> tuple[dict[str, list], SeedLearned]:
-    """Learn seed s = 0 .. seeds−1 from ``teaching_of(s)``, its corpus as ``speech`` hears it
-    (:func:`~spcoa_jax.speech.corpus.heard_corpus`) and ``fit_options`` of :func:`fit_model`.
+    """Learn seed s = seed_offset .. seed_offset + seeds − 1 from ``teaching_of(s)``, its corpus
+    as ``speech`` hears it (:func:`~spcoa_jax.speech.corpus.heard_corpus`) and ``fit_options``
+    of :func:`fit_model`; a seed's numbers depend on s alone.
 
     Returns the per-seed scores (``ARI_C``, ``ARI_i`` where the teaching has labels,
     ``concepts_used``, and for a model with positions ``PAR_name``, one per teaching spot of
@@ -121,7 +122,7 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
                                **{k: [] for k in DIAGNOSTICS}}
     L, K = spec.hyper.L, spec.hyper.K
     first = None
-    for seed in range(seeds):
+    for seed in range(seed_offset, seed_offset + seeds):
         teaching = teaching_of(seed)
         k_words, key = jax.random.split(jax.random.key(seed))
         corpus = heard_corpus(k_words, teaching.sentences, speech, segment_iterations)

@@ -26,8 +26,8 @@ BOOTSTRAP = 10_000
 def comparisons(order: list[str], baseline: str, words_only: str = "dpm") -> list[tuple]:
     """(a, b, metrics) for the conditions of ``order`` ("method/model" and the ``baseline``):
     each model with positions against the words-only model (ARI_C), each pair of methods under
-    one model (ARI_C and the PARs), and each model with positions against the baseline (the
-    localization metrics)."""
+    one model (ARI_C and the PARs), the engine's SpCoA against the paper's as printed, and each
+    model with positions against the baseline (the localization metrics)."""
     pairs = [tuple(c.split("/")) for c in order if c != baseline]
     methods = list(dict.fromkeys(m for m, _ in pairs))
     models = list(dict.fromkeys(model for _, model in pairs))
@@ -38,6 +38,9 @@ def comparisons(order: list[str], baseline: str, words_only: str = "dpm") -> lis
     for model in models:
         out += [(f"{m1}/{model}", f"{m2}/{model}", ("ARI_C", "PAR_sentence", "PAR_name"))
                 for m1, m2 in itertools.combinations(methods, 2)]
+    if "spcoa" in models and "spcoa_paper" in models:  # the engine against the paper as printed
+        out += [(f"{m}/spcoa", f"{m}/spcoa_paper", ("ARI_C", "PAR_name", "loc_error_m", "EAR"))
+                for m in methods]
     for model in models:
         if model != words_only and baseline in order:
             out += [(f"{m}/{model}", baseline, ("loc_error_m", "EAR")) for m in methods]

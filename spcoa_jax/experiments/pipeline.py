@@ -34,24 +34,28 @@ from spcoa_jax.experiments.teaching import (Teaching, ari_against, dataset_teach
 from spcoa_jax.localize.concept_mcl import (SpeechEvidence, Utterances, concept_hooks,
                                             speech_evidence, utterances)
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
-from spcoa_jax.localize.problem import Problem, arrays_only, data_problem, stack, trial_problem
+from spcoa_jax.localize.problem import (Problem, arrays_only, data_problem, length_groups,
+                                        scatter_rows, trial_problem)
 from spcoa_jax.localize.run import localize, test_run_config, test_run_start
-from spcoa_jax.rows import run_rows
+from spcoa_jax.rows import row_width, run_rows
 from spcoa_jax.speech.segment import METHODS
 from spcoa_jax.speech.syllables import sentence_to_words
-from spcoa_jax.world.scenario import make_trial
+from spcoa_jax.world.scenario import make_test_trial, make_trial
 from spcoa_jax.world.spcodataset import load_spcodataset, position_report
 
 
 class TrialInput(NamedTuple):
     """Trial t before learning: its teaching data (``teaching.x`` is replaced by the positions
-    ``teaching.positions`` says), the reference words and the stream of its test run."""
+    ``teaching.positions`` says), the reference words, the teaching stream (``problem``, which
+    the smoother reads) and the stream of its localization test run (``test``: a dataset's own
+    stream; in a built-in world a fresh route with fresh noise, one visit to each place)."""
 
     teaching: Teaching
     reference: list                  # per sentence, the words as syllable tuples
     problem: Problem
     x_true: np.ndarray               # [N, 2] true teaching positions
     dataset_x: np.ndarray | None     # [N, 2] the dataset's own x_{T_o} (SpCoDataset only)
+    test: Problem
 
 
 class Learned(NamedTuple):
@@ -98,16 +102,19 @@ class DatasetSource:
         x_true = np.asarray(d.x_true if d.x_true is not None else d.x, np.float32)
         reference = [sentence_to_words(s, path=self.folder) for s in d.sentences]
         return TrialInput(dataset_teaching(d), reference, self.problem, x_true,
-                          np.asarray(d.x, np.float32))
+                          np.asarray(d.x, np.float32), self.problem)
 
 
 def world_trial(source: str, key) -> TrialInput:
-    """A generated trial of a built-in world (its seed drawn from the trial's key)."""
+    """A generated trial of a built-in world (its seed drawn from the trial's key), tested on
+    the world's test route (:func:`~spcoa_jax.world.scenario.make_test_trial`), not on the
+    teaching stream it learned from."""
     seed = int(jax.random.randint(jax.random.fold_in(key, WORLD), (), 0, 2**31 - 1))
     trial = make_trial(source, seed)
     teaching = world_teaching(trial)
     return TrialInput(teaching, [sentence_to_words(s) for s in trial.sentences],
-                      trial_problem(trial), teaching.x, None)
+                      trial_problem(trial), teaching.x, None,
+                      trial_problem(make_test_trial(source, seed, 0)))
 
 
 class TrialSource(NamedTuple):
@@ -148,18 +155,19 @@ def smooths_teaching(config: Config) -> bool:
 
 
 def teaching_positions(config: Config, trials: list[int], inputs: list[TrialInput]) -> list:
-    """x_{T_o} [N, 2] per trial as ``teaching.positions`` says; the smoother runs the batch's
-    trials as one sharded ``vmap``."""
+    """x_{T_o} [N, 2] per trial as ``teaching.positions`` says; the smoother runs the trials
+    of one length together (:func:`~spcoa_jax.localize.problem.length_groups`), one row at the
+    fixed width, so a trial's positions do not depend on the trials beside it."""
     if not smooths_teaching(config):
         return [i.x_true if config.teaching.positions == "true" else i.dataset_x
                 for i in inputs]
-    batch = stack([i.problem for i in inputs])
-    keys = [jax.random.fold_in(trial_key(config, t), SMOOTH) for t in trials]
-    paths = run_rows(smoothed_path, jnp.stack(keys), arrays_only(batch),
-                     chunk=config.experiment.batch, num_particles=config.mcl.particles,
-                     config=mcl_config(config, config.mcl.lag))
-    return [np.asarray(p)[i.problem.teach_steps, :2].astype(np.float32)
-            for p, i in zip(paths, inputs)]
+    keys = jnp.stack([jax.random.fold_in(trial_key(config, t), SMOOTH) for t in trials])
+    paths = scatter_rows(len(inputs), [
+        (idx, run_rows(smoothed_path, keys[idx], arrays_only(batch), chunk=row_width(),
+                       num_particles=config.mcl.particles,
+                       config=mcl_config(config, config.mcl.lag)))
+        for idx, batch in length_groups([i.problem for i in inputs])])
+    return [p[i.problem.teach_steps, :2].astype(np.float32) for p, i in zip(paths, inputs)]
 
 
 def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
@@ -225,6 +233,15 @@ class Run(NamedTuple):
     spoken: Utterances | None
 
 
+def speech_term(config: Config, run_name: str) -> tuple[float, bool]:
+    """(ε, conditional) of a concept-aided run: the paper's model as printed
+    (``<method>_spcoa_paper``) hears names as eq. 23 prints it, the joint p(O_t, x | Θ) with
+    ε = 0; the engine's model as ``mcl.speech_likelihood`` and ``mcl.speech_epsilon`` say."""
+    if run_name.endswith("_spcoa_paper"):
+        return 0.0, False
+    return config.mcl.speech_epsilon, config.mcl.speech_likelihood == "conditional"
+
+
 def run_key(config: Config, run: Run):
     """Every test run of a trial starts from the same key: the conditions differ only in Θ."""
     return jax.random.fold_in(trial_key(config, run.trial), LOCALIZE)
@@ -248,7 +265,8 @@ def utterance_particles(key, problem: Problem, evidence: SpeechEvidence, O, hear
         z = jnp.where(live[:, None], problem.stream.z, problem.sensor.max_range)
         spoken = Utterances(heard & live, O)
         final, _ = mcl(k_run, start, u, z, problem.model, problem.noise, run_config,
-                       grid=problem.grid, **concept_hooks(evidence, spoken, concept_proposal))
+                       grid=problem.grid,
+                       **concept_hooks(evidence, spoken, concept_proposal, problem.grid))
         return final
 
     return upto(step - 1), upto(step)
@@ -260,18 +278,27 @@ def _aided(key, problem: Problem, evidence: SpeechEvidence, O, heard, gate=None,
 
 def localization_batch(config: Config, runs: list[Run]):
     """Errors [R, T] of every run and, per concept-aided run, the particles around its first
-    utterance.
+    utterance. Runs of one length go together (:func:`~spcoa_jax.localize.problem.
+    length_groups`), each computed at the fixed width: a run's numbers do not depend on the
+    runs beside it, so ``experiment.batch`` only bounds memory."""
+    parts, particles = [], {}
+    for idx, batch in length_groups([r.problem for r in runs]):
+        err, near = _localize_group(config, [runs[k] for k in idx], arrays_only(batch))
+        parts.append((idx, err))
+        particles.update({int(idx[j]): v for j, v in near.items()})
+    return scatter_rows(len(runs), parts), particles
 
-    Plain runs carry no hook. The concept-aided runs of a batch usually hear their names at the
-    same steps (one test route); the schedule is then passed once, unbatched, so the concept
-    term stays a ``lax.cond`` under ``vmap`` and costs nothing at the silent steps (batched, the
-    cond would become a select that evaluates eq. 23 for every particle at every step). Runs on
-    routes of their own (the built-in worlds' trials) share the union of their schedules as the
-    hooks' gate (:class:`~spcoa_jax.localize.concept_mcl.Utterances`) instead."""
-    batch = arrays_only(stack([r.problem for r in runs]))
+
+def _localize_group(config: Config, runs: list[Run], batch: Problem):
+    """:func:`localization_batch` for runs of one padded length (``batch``: their problems).
+
+    Plain runs carry no hook. Each concept-aided run passes its own schedule; at width 1 the
+    hooks' ``lax.cond`` stays a branch, so silent steps cost nothing. At a wider width the
+    union of the chunk's schedules gates the cond (:class:`~spcoa_jax.localize.concept_mcl.
+    Utterances`) and each run's own schedule masks its term."""
     steps = batch.stream.u.shape[1]
     keys = jnp.stack([run_key(config, r) for r in runs])
-    static = dict(chunk=config.experiment.batch, num_particles=config.mcl.particles,
+    static = dict(chunk=row_width(), num_particles=config.mcl.particles,
                   config=mcl_config(config), global_start=config.mcl.global_start,
                   concept_proposal=config.mcl.concept_proposal)
     rows = lambda ks: jax.tree.map(lambda a: a[np.asarray(ks)], (keys, batch))
@@ -285,24 +312,26 @@ def localization_batch(config: Config, runs: list[Run]):
         return err, particles
     # ε and the speech term are traced, per run: a new ε reuses the compiled scan
     evidence = jax.tree.map(lambda *xs: jnp.stack(xs), *[
-        speech_evidence(runs[k].theta, config.mcl.speech_epsilon,
-                        config.mcl.speech_likelihood == "conditional") for k in aided])
+        speech_evidence(runs[k].theta, *speech_term(config, runs[k].name)) for k in aided])
     O = jnp.stack([_pad_steps(runs[k].spoken.O, steps) for k in aided])
     heard = np.stack([_pad_steps(runs[k].spoken.heard, steps) for k in aided])
-    if (heard == heard[:1]).all():
-        err[aided] = run_rows(_aided, *rows(aided), evidence, O, shared=(heard[0],), **static)[0]
-    else:
-        err[aided] = run_rows(_aided, *rows(aided), evidence, O, heard,
-                              shared=(heard.any(axis=0),), **static)[0]
-    first = np.array([int(runs[k].problem.teach_steps[0]) for k in aided])
-    window = min(steps, -(-int(first.max() + 1) // 256) * 256)
-    k_cut, cut = rows(aided)
-    cut = cut._replace(stream=jax.tree.map(lambda a: a[:, :window] if a.ndim > 2 else a, cut.stream))
-    before, after = run_rows(utterance_particles, k_cut, cut, evidence, O[:, :window],
-                             jnp.asarray(heard[:, :window]), jnp.asarray(first), **static)
-    for j, k in enumerate(aided):
-        particles[k] = (jax.tree.map(lambda a: a[j], before), jax.tree.map(lambda a: a[j], after),
-                        int(first[j]))
+    gate = (jnp.asarray(heard.any(axis=0)),) if row_width() > 1 else ()
+    err[aided] = run_rows(_aided, *rows(aided), evidence, O, jnp.asarray(heard), shared=gate,
+                          **static)[0]
+    # the particles around each run's first utterance, on a window of its own length
+    first = [int(runs[k].problem.teach_steps[0]) for k in aided]
+    cut = [runs[k].problem._replace(stream=jax.tree.map(
+        lambda a: a[:f + 1] if a.ndim > 1 else a, runs[k].problem.stream),
+        valid=runs[k].problem.valid[:f + 1]) for k, f in zip(aided, first)]
+    for idx, window in length_groups(cut):
+        w, ks = window.stream.u.shape[1], [aided[j] for j in idx]
+        before, after = run_rows(utterance_particles, keys[np.asarray(ks)], arrays_only(window),
+                                 jax.tree.map(lambda a: a[idx], evidence), O[idx, :w],
+                                 jnp.asarray(heard[idx, :w]),
+                                 jnp.asarray(np.array(first)[idx]), **static)
+        for j, k in enumerate(ks):
+            particles[k] = (jax.tree.map(lambda a: a[j], before),
+                            jax.tree.map(lambda a: a[j], after), first[idx[j]])
     return err, particles
 
 

@@ -15,10 +15,11 @@ of a whole line on an ``O_APPEND`` descriptor followed by ``fsync``)::
                                      x_true [3], step []
 
 A rerun reads ``results.jsonl`` (a torn last line from a kill is dropped), skips the
-(trial, condition) pairs it holds, and recomputes the rest; trials are computed in fixed
-batches of ``experiment.batch``, and each condition's numbers depend only on its own keys, so
-the rerun's numbers equal an uninterrupted run's, whatever ``experiment.workers`` (the threads
-that learn trials side by side, :class:`_Learner`) either run had. With ``[sweep]`` every
+(trial, condition) pairs it holds, and recomputes the rest; trials are computed in batches of
+``experiment.batch``, and each condition's numbers depend only on its own keys and data (the
+batched MCL runs one row at a fixed width, :func:`~spcoa_jax.rows.row_width`), so the rerun's
+numbers equal an uninterrupted run's, whatever ``experiment.batch`` or ``experiment.workers``
+(the threads that learn trials side by side, :class:`_Learner`) either run had. With ``[sweep]`` every
 combination of the swept values is a sub-folder ``key=value,...`` holding such a folder, and
 ``DIR/sweep.json`` maps each to its summary.
 """
@@ -49,10 +50,9 @@ from spcoa_jax.metrics import ear
 
 # --- the runner --------------------------------------------------------------------------
 
-# keys a resume may change: they do not change a number. Not ``batch``: it is also the width of
-# the vmapped MCL chunks, and XLA's code for a vmapped batch depends on its width; global
-# localization amplifies the last-bit differences (history: docs/log.md)
-_RESUMABLE_KEYS = {"trials", "out", "workers"}
+# keys a resume may change: they do not change a number (``batch`` only bounds memory: the
+# MCL rows run at a width of their own, :func:`~spcoa_jax.rows.row_width`)
+_RESUMABLE_KEYS = {"trials", "out", "workers", "batch"}
 
 
 def _check_same_config(out: Path, config: Config) -> None:
@@ -109,15 +109,15 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
     records = read_results(results) if writer else []
     done = {(r["trial"], r["condition"]) for r in records}
     order = conditions(config)
-    trials = config.experiment.trials
-    todo = [t for t in range(trials) if any((t, c) not in done for c in order)]
+    trials = trial_range(config)
+    todo = [t for t in trials if any((t, c) not in done for c in order)]
     bar = _progress(config, done, sys.stderr if progress else open(os.devnull, "w"))
     source = pipeline.make_source(config)
     if writer and source.positions is not None:
         write_atomic(out / POSITIONS, json.dumps(source.positions, indent=1).encode())
     B = config.experiment.batch
-    batches = [b for b in (list(range(start, min(start + B, trials)))
-                           for start in range(0, trials, B)) if any(t in todo for t in b)]
+    batches = [b for b in (list(trials[k:k + B]) for k in range(0, len(trials), B))
+               if any(t in todo for t in b)]
     with _Learner(config, source.trial, bar) as learner:
         pending = learner.submit(batches[0]) if batches else []
         for k, batch in enumerate(batches):
@@ -129,12 +129,19 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
                     append_line(results, record)
                     done.add((record["trial"], record["condition"]))
                     records.append(record)
-    summary = summarize([r for r in records if r["trial"] < trials], order)
+    summary = summarize([r for r in records if r["trial"] in trials], order)
     if writer:
+        title = f"{config.experiment.name}: {len(trials)} trials" + (
+            f" from trial {trials.start}" if trials.start else "")
         write_atomic(out / "summary.json", json.dumps(summary, indent=1).encode())
-        write_atomic(out / "summary.md",
-                     summary_markdown(summary, f"{config.experiment.name}: {trials} trials").encode())
+        write_atomic(out / "summary.md", summary_markdown(summary, title).encode())
     return summary
+
+
+def trial_range(config: Config) -> range:
+    """The trials a run computes and summarizes: ``experiment.first_trial`` on."""
+    e = config.experiment
+    return range(e.first_trial, e.first_trial + e.trials)
 
 
 def _progress(config: Config, done: set, stream) -> Progress:
@@ -143,16 +150,15 @@ def _progress(config: Config, done: set, stream) -> Progress:
     with positions; global, concept-aided and compiled anew, they cost several smoother runs:
     the room's 16 took 153 s after 4 smoother runs of 46 s). A trial's lines are written
     together, so a trial with its baseline line in is done."""
-    trials, methods, models = (config.experiment.trials, config.speech.methods,
-                               config.gibbs.models)
+    trials, methods, models = trial_range(config), config.speech.methods, config.gibbs.models
     runs = 1 + len(methods) * sum(pipeline.spec_of(config, m).positions for m in models)
-    fits = sum((t, f"{m}/{model}") in done for t in range(trials) for m in methods
+    fits = sum((t, f"{m}/{model}") in done for t in trials for m in methods
                for model in models)
-    localized = sum((t, BASELINE) in done for t in range(trials))
-    totals = {"fits": trials * len(methods) * len(models), "test runs": trials * runs}
+    localized = sum((t, BASELINE) in done for t in trials)
+    totals = {"fits": len(trials) * len(methods) * len(models), "test runs": len(trials) * runs}
     finished = {"fits": fits, "test runs": localized * runs}
     if pipeline.smooths_teaching(config):
-        totals["smoothing"], finished["smoothing"] = trials, localized
+        totals["smoothing"], finished["smoothing"] = len(trials), localized
     return Progress(totals, finished, stream=stream)
 
 
@@ -216,7 +222,7 @@ class _Learner:
         if self.stop.is_set():
             raise _Stopped
         heard = hearing.hear(config, key, inp, config.speech.methods)
-        learned, runs = {}, [pipeline.Run(t, BASELINE, inp.problem, None, None)]
+        learned, runs = {}, [pipeline.Run(t, BASELINE, inp.test, None, None)]
         for method in config.speech.methods:
             for model in config.gibbs.models:
                 if self.stop.is_set():
@@ -227,9 +233,9 @@ class _Learner:
                 if pipeline.spec_of(config, model).positions:
                     seg = heard[method].segmentation
                     runs.append(pipeline.Run(
-                        t, f"{method}_{model}", inp.problem,
+                        t, f"{method}_{model}", inp.test,
                         pipeline.padded_theta(config, r.theta, f"trial {t} {method}/{model}"),
-                        pipeline.test_utterances(config, inp.problem, heard[method].test_words,
+                        pipeline.test_utterances(config, inp.test, heard[method].test_words,
                                                  seg.vocab, r.word_weights)))
         return TrialLearned(t, inp, x, heard, learned, runs)
 

@@ -19,8 +19,9 @@ in; ``conditional=False, epsilon=0`` is the paper's eq. 23 as printed. Both are 
 (:class:`SpeechEvidence`), so a new ε reuses the compiled scan.
 
 Beyond Algorithm 2, :func:`concept_proposal` (the proposal hook) also puts a fraction of the
-particles where the name says the robot is, drawn from p(x | O_t, Θ) with a uniform heading
-(sensor-resetting localization). Reweighting alone cannot recover from a uniform start: the
+particles where the name says the robot is, drawn from p(x | O_t, Θ) with a uniform heading,
+each importance-weighted against the predicted belief (Mixture-MCL, Thrun et al. 2001), so the
+filter still estimates the posterior. Reweighting alone cannot recover from a uniform start: the
 scans of the first steps collapse the cloud onto one mode, often a wrong one, whose best
 particles outscore those of the others by far more than a name adds; once no particle is left
 near the true place, no reweighting brings one back. (History: docs/log.md.)
@@ -37,8 +38,10 @@ from jax.scipy.special import logsumexp
 from jax.tree_util import Partial
 
 from spcoa_jax.concepts.hyper import Theta
-from spcoa_jax.concepts.likelihood import log_p_O_given_x, sample_x_given_O
+from spcoa_jax.concepts.likelihood import log_p_O_given_x, log_p_x_given_O, sample_x_given_O
+from spcoa_jax.localize.mcl import Proposal, predicted_log_density
 from spcoa_jax.localize.presets import CONCEPT_MCL
+from spcoa_jax.robot.grid import OccupancyGrid, free_mask
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
 
@@ -129,17 +132,34 @@ def concept_log_likelihood(params: SpeechEvidence, data_t: Utterances, x):
 
 
 class ConceptProposal(NamedTuple):
-    """The proposal hook's parameters: Θ and the largest fraction of particles replaced at an
-    utterance."""
+    """The proposal hook's parameters: Θ, the largest fraction of particles replaced at an
+    utterance, and the predicted belief's defensive part: δ (``lost``), the probability that
+    the filter has lost the robot, which is then anywhere in free space with density
+    ``log_anywhere`` (−log of the free area × 2π)."""
 
     theta: Theta
     fraction: jnp.ndarray
+    lost: jnp.ndarray = 0.0
+    log_anywhere: jnp.ndarray = 0.0
+
+
+def proposal_params(theta: Theta, fraction: float, grid: OccupancyGrid,
+                    lost: float = CONCEPT_MCL.proposal.lost) -> ConceptProposal:
+    """:class:`ConceptProposal` on the map ``grid`` (its free cells make the uniform part)."""
+    area = jnp.sum(free_mask(grid)) * jnp.asarray(grid.resolution, jnp.float32) ** 2
+    return ConceptProposal(theta, jnp.asarray(fraction, jnp.float32),
+                           jnp.asarray(lost, jnp.float32),
+                           -jnp.log(jnp.maximum(area, 1e-12) * 2.0 * jnp.pi))
 
 
 def concept_proposal(params: ConceptProposal, data_t: Utterances, key, x, log_w):
     """The MCL proposal hook (pass ``Partial(concept_proposal, ConceptProposal(...))`` as
     ``propose`` and the utterances as ``propose_data``): at a step with speech, poses whose position is drawn
-    from p(x | O_t, Θ) and heading uniform, to replace ``fraction · (1 - a)`` of the particles.
+    from p(x | O_t, Θ) and heading uniform, to replace ``fraction · (1 - a)`` of the particles,
+    with importance weights bel⁻(x_j) / q(x_j): bel⁻ the kernel density of the moved cloud
+    (:func:`~spcoa_jax.localize.mcl.predicted_log_density`) mixed with δ of a uniform over the
+    free poses (a filter can have lost the robot: without that part no weight ever brings a
+    captured cloud back), q = p(x | O_t, Θ) / 2π the draws' own.
 
     a = min(1, E_bel[p(O_t, x | Θ)] / E_fresh[p(O_t, x | Θ)]) is how well the current cloud
     explains the utterance next to the name's own positions (the fresh draws): 0 for a cloud
@@ -157,22 +177,29 @@ def concept_proposal(params: ConceptProposal, data_t: Utterances, key, x, log_w)
         log_fresh = logsumexp(log_p_O_given_x(theta, O_t, xy)) - jnp.log(jnp.float32(num))
         agreement = jnp.exp(jnp.minimum(log_cloud - log_fresh, 0.0))
         rate = jnp.asarray(params.fraction, x.dtype) * (1.0 - agreement)
-        return jnp.concatenate([xy, yaw], axis=1), rate
+        poses = jnp.concatenate([xy, yaw], axis=1)
+        log_q = log_p_x_given_O(theta, O_t, xy) - jnp.log(2.0 * jnp.pi)
+        log_bel = jnp.logaddexp(jnp.log1p(-params.lost) + predicted_log_density(x, log_w, poses),
+                                jnp.log(params.lost) + params.log_anywhere)
+        return Proposal(poses, log_bel - log_q, rate)
 
-    # silent steps replace nothing (a cond, as in concept_log_likelihood)
-    return _when_heard(data_t, fresh, lambda: (x, jnp.zeros((), x.dtype)))
+    # silent steps replace nothing and cost nothing (a cond, as in concept_log_likelihood)
+    return _when_heard(data_t, fresh, lambda: Proposal(x, log_w, jnp.zeros((), x.dtype)))
 
 
 def concept_hooks(evidence: SpeechEvidence | None, spoken: Utterances | None,
-                  fraction: float = 0.0) -> dict:
+                  fraction: float = 0.0, grid: OccupancyGrid | None = None) -> dict:
     """:func:`~spcoa_jax.localize.mcl.mcl`'s hook keywords for concept-aided MCL (none with
     ``evidence`` None): the speech likelihood :func:`concept_log_likelihood` of the utterances
-    ``spoken`` and, with ``fraction`` > 0, the proposal :func:`concept_proposal`."""
+    ``spoken`` and, with ``fraction`` > 0, the proposal :func:`concept_proposal` on the map
+    ``grid``."""
     if evidence is None:
         return {}
     hooks = dict(extra=Partial(concept_log_likelihood, evidence), extra_data=spoken)
     if fraction > 0:
+        if grid is None:
+            raise ValueError("the concept proposal needs the map (grid) for its uniform part")
         hooks.update(propose=Partial(concept_proposal,
-                                     ConceptProposal(evidence.theta, jnp.float32(fraction))),
+                                     proposal_params(evidence.theta, fraction, grid)),
                      propose_data=spoken)
     return hooks

@@ -37,14 +37,13 @@ lost and restarts from the prior p(x | m), uniform over the free cells (global l
 again); without it the cloud keeps its relative weights and walks on through walls.
 
 A proposal hook (``propose``) adds particles from an outside source of evidence, e.g. the pose
-distribution of a heard place name (sensor-resetting / mixture MCL): at a step where it
-returns a rate ρ > 0, a fraction ρ of the moved particles is replaced by its fresh poses
-before the step's weighting. A fresh particle takes the set's average weight (1/M), as
-augmented MCL's random particles do, and is then weighted by the step's measurements like any
-other, so the evidence that called for it (the heard name) also tells it from the old ones.
-Proper mixture importance weights would need the density of the predicted cloud at each
-fresh pose, which a particle set does not give; and a fresh particle that the scans
-contradict loses its weight within a step or two anyway.
+distribution of a heard place name (Mixture-MCL, Thrun, Fox, Burgard & Dellaert 2001): at a
+step where it returns a rate ρ > 0, a random fraction r ≈ ρ of the moved particles is replaced
+by its fresh poses x_j ~ q before the step's weighting. Each fresh pose carries the importance
+weight bel⁻(x_j) / q(x_j), bel⁻ the predicted belief as a kernel density of the moved cloud
+(:func:`predicted_log_density`), so kept and fresh particles are two estimates of the same
+bel⁻, mixed in the proportion actually drawn (:func:`mixture_log_weights`); the step's
+measurements then weight both alike, and the filter still estimates the posterior.
 """
 
 from __future__ import annotations
@@ -54,6 +53,7 @@ from typing import Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
+from jax.scipy.special import logsumexp
 from jax.tree_util import Partial
 
 from kernels.resampling import ess, resample_if_needed
@@ -72,15 +72,25 @@ class LogLikelihoodHook(Protocol):
     def __call__(self, data_t: Any, x: jnp.ndarray) -> jnp.ndarray: ...
 
 
+class Proposal(NamedTuple):
+    """A proposal hook's answer for step t: x [M, 3] fresh poses drawn from q; log_w [M] their
+    log importance weights log bel⁻(x_j) − log q(x_j), up to a constant; rate [] the fraction of
+    the particles to replace by them (0: none this step)."""
+
+    x: jnp.ndarray
+    log_w: jnp.ndarray
+    rate: jnp.ndarray
+
+
 class ProposalHook(Protocol):
-    """``propose(data_t, key, x [M, 3], log_w [M]) -> (fresh [M, 3], rate [])``: candidate poses
-    for step t and the fraction of the particles to replace by them (0: none this step).
+    """``propose(data_t, key, x [M, 3], log_w [M]) -> Proposal``: fresh poses for step t, their
+    importance weights and the fraction to replace.
 
     ``x`` are the particles of step t after the motion update and ``log_w`` their weights before
-    the step's measurements."""
+    the step's measurements: the predicted belief bel⁻ that the weights are taken against."""
 
     def __call__(self, data_t: Any, key: jax.Array, x: jnp.ndarray,
-                 log_w: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]: ...
+                 log_w: jnp.ndarray) -> Proposal: ...
 
 
 class Particles(NamedTuple):
@@ -207,6 +217,63 @@ def _fresh_poses(key, x, log_w, grid, config: MCLConfig):
     return fresh.at[:, 2].set(wrap_angle(fresh[:, 2]))
 
 
+def mixture_log_weights(log_w, take, log_w_fresh):
+    """[M] normalized log-weights of a set whose particles ``take [M]`` (a pose-independent
+    random subset) were replaced by fresh draws of log importance weights ``log_w_fresh [M]``.
+
+    The kept particles and the fresh ones are two estimates of the same predicted belief, mixed
+    in the fraction r actually replaced: the kept weights renormalized over the kept set times
+    1 − r, the fresh ones self-normalized over the fresh set times r. With nothing replaced
+    ``log_w`` comes back unchanged; a side whose weights are all zero gets none of the mass."""
+    log_kept = logsumexp(jnp.where(take, -jnp.inf, log_w))
+    log_new = logsumexp(jnp.where(take, log_w_fresh, -jnp.inf))
+    has_kept, has_new = jnp.isfinite(log_kept), jnp.isfinite(log_new)
+    r = jnp.where(has_new, jnp.where(has_kept, jnp.mean(take.astype(log_w.dtype)), 1.0), 0.0)
+    log_r = jnp.log(jnp.where(has_new, r, 1.0))
+    log_1mr = jnp.log1p(-jnp.where(has_kept, r, 0.0))
+    kept = log_w - jnp.where(has_kept, log_kept, 0.0) + log_1mr
+    new = log_w_fresh - jnp.where(has_new, log_new, 0.0) + log_r
+    mixed = jnp.where(take, jnp.where(has_new, new, -jnp.inf), jnp.where(has_kept, kept, -jnp.inf))
+    return jnp.where(jnp.any(take), mixed, log_w)
+
+
+KDE_FLOOR = (0.05, 0.05)  # bandwidth floor of predicted_log_density: m (position), rad (heading)
+
+
+def predicted_log_density(x, log_w, at, floor=KDE_FLOOR):
+    """[N] log bel(at_n) of the weighted particle set (x [M, 3], normalized log_w [M]) as a
+    kernel density: a Gaussian kernel in position, of the cloud's weighted covariance, and a
+    von Mises kernel in heading (a density on the circle), both scaled by Silverman's factor
+    (n (d + 2) / 4)^(−1/(d + 4)) for d = 3 and n the effective sample size.
+
+    The floor (m, rad) is added to each bandwidth in quadrature: a cloud that collapsed onto a
+    few duplicates (a robot standing still) has no spread of its own, and the likelihood field
+    resolves nothing finer than its map's cells (0.05-0.1 m), so a narrower kernel would only
+    add variance to the importance weights."""
+    w = jnp.exp(log_w)
+    d = 3
+    factor2 = (jnp.maximum(1.0 / jnp.sum(w * w), 1.0) * (d + 2) / 4.0) ** (-2.0 / (d + 4))
+    centre = w @ x[:, :2]
+    dev = x[:, :2] - centre
+    cov = (w[:, None] * dev).T @ dev
+    chol = jnp.linalg.cholesky(factor2 * cov + floor[0] ** 2 * jnp.eye(2, dtype=x.dtype))
+    inv = jax.scipy.linalg.solve_triangular(chol, jnp.eye(2, dtype=x.dtype), lower=True)
+    a, b = (at[:, :2] - centre) @ inv.T, dev @ inv.T          # whitened, about the cloud's mean
+    # heading: the circular variance −2 log R of the mean resultant length R
+    resultant = jnp.hypot(w @ jnp.cos(x[:, 2]), w @ jnp.sin(x[:, 2]))
+    var_yaw = -2.0 * jnp.log(jnp.clip(resultant, 1e-30, 1.0))
+    kappa = 1.0 / (factor2 * var_yaw + floor[1] ** 2)
+    log_norm = (jnp.sum(jnp.log(jnp.diagonal(chol))) + jnp.log(2.0 * jnp.pi)
+                + jnp.log(2.0 * jnp.pi * jax.scipy.special.i0e(kappa)) + kappa)
+    # −|a − b|² / 2 + κ cos(θ_a − θ_b) as one [N, M] product, the N·M kernel terms' only cost
+    unit = lambda yaw: jnp.stack([jnp.cos(yaw), jnp.sin(yaw)], axis=1)
+    left = jnp.concatenate([a, kappa * unit(at[:, 2])], 1)                  # [N, 4]
+    right = jnp.concatenate([b, unit(x[:, 2])], 1)                          # [M, 4]
+    terms = (left @ right.T - 0.5 * jnp.sum(a * a, 1)[:, None]
+             + (log_w - 0.5 * jnp.sum(b * b, 1))[None, :])
+    return logsumexp(terms, axis=1) - log_norm
+
+
 def map_log_prior(free: jnp.ndarray, grid: OccupancyGrid, x: jnp.ndarray,
                   off_free_log_p) -> jnp.ndarray:
     """[M] log p(x | m) up to a constant: 0 on the ``free [H, W]`` cells of ``grid``,
@@ -240,10 +307,10 @@ def _mcl(key, particles, u, z, sensor_model, noise, grid, extra, extra_data, pro
         if proposing:
             # folded, not split off the step key: the draws without a proposal stay as they were
             k_prop, k_take = jax.random.split(jax.random.fold_in(key_t, 1))
-            proposed, prop_rate = propose(pdata_t, k_prop, x, log_w)
-            take = jax.random.uniform(k_take, (num,)) < prop_rate
-            x = jnp.where(take[:, None], proposed, x)
-            log_w = jnp.where(take, -jnp.log(jnp.float32(num)), log_w)  # the average weight
+            proposal = propose(pdata_t, k_prop, x, log_w)
+            take = jax.random.uniform(k_take, (num,)) < proposal.rate
+            x = jnp.where(take[:, None], proposal.x, x)
+            log_w = mixture_log_weights(log_w, take, proposal.log_w)
         lost = jnp.bool_(False)
         if map_prior:
             # the prediction p(x_t | z_1:t-1, m), normalized, so that the evidence below stays

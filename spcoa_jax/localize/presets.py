@@ -110,10 +110,19 @@ class SpeechSetting(NamedTuple):
     epsilon: float
 
 
+class ProposalSetting(NamedTuple):
+    """lost: δ, the predicted belief's probability that the filter has lost the robot (then
+    anywhere in free space), which the concept proposal's importance weights count with
+    (:func:`~spcoa_jax.localize.concept_mcl.concept_proposal`)."""
+
+    lost: float
+
+
 class ConceptMCLPreset(NamedTuple):
     """Concept-aided MCL's defaults."""
 
     speech: SpeechSetting
+    proposal: ProposalSetting
 
 
 T = typing.TypeVar("T", bound=tuple)

@@ -175,9 +175,20 @@ def pad(problem: Problem, steps: int) -> Problem:
     return problem._replace(stream=stream, valid=np.concatenate([problem.valid, np.zeros(extra, bool)]))
 
 
-def stack(problems: list[Problem]) -> Problem:
-    """One batched Problem (leading trial axis) from problems with the same map shape."""
-    steps = max(p.stream.u.shape[0] for p in problems)
+def padded_steps(steps: int) -> int:
+    """The stream length a run of ``steps`` steps is computed at: ``steps`` rounded up to an
+    eighth of the power of two below it (5,585 → 5,632; at most 1/8 more work). A run's padding
+    then depends on its own length only, so its numbers do not change with the runs batched
+    beside it (the no-op steps renormalize the weights and feed the smoother, which moves last
+    bits), and runs of similar length still share one compiled program."""
+    q = 1 << max(0, int(steps).bit_length() - 4)
+    return -(-int(steps) // q) * q
+
+
+def stack(problems: list[Problem], steps: int | None = None) -> Problem:
+    """One batched Problem (leading trial axis) from problems with the same map shape, every
+    stream padded to ``steps`` (default: the longest)."""
+    steps = max(p.stream.u.shape[0] for p in problems) if steps is None else steps
     padded = [pad(p, steps) for p in problems]
     teach = [p.teach_steps for p in padded]
     if len({t.shape for t in teach}) != 1:
@@ -186,3 +197,27 @@ def stack(problems: list[Problem]) -> Problem:
     batched = jax.tree.map(lambda *xs: jnp.stack(xs), *arrays)
     return batched._replace(teach_steps=np.stack(teach), valid=np.stack([p.valid for p in padded]),
                             test_sentences=[p.test_sentences for p in padded])
+
+
+def length_groups(problems: list[Problem]) -> list[tuple[np.ndarray, Problem]]:
+    """(indices, batch) per group of ``problems`` that pad to one :func:`padded_steps` (of each
+    one's own length) and hear as many utterances: the batches a run's numbers do not depend
+    on the company of (with :func:`~spcoa_jax.rows.run_rows`' fixed width)."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    for k, p in enumerate(problems):
+        key = (padded_steps(p.stream.u.shape[0]), len(np.atleast_1d(p.teach_steps)))
+        groups.setdefault(key, []).append(k)
+    return [(np.array(ks), stack([problems[k] for k in ks], steps))
+            for (steps, _), ks in groups.items()]
+
+
+def scatter_rows(n: int, parts) -> np.ndarray:
+    """[n, T, ...] from (indices, rows [k, T_g, ...]) per group, each group's rows zero-padded
+    to the longest T_g."""
+    parts = [(idx, np.asarray(rows)) for idx, rows in parts]
+    steps = max(rows.shape[1] for _, rows in parts)
+    first = parts[0][1]
+    out = np.zeros((n, steps, *first.shape[2:]), first.dtype)
+    for idx, rows in parts:
+        out[idx, :rows.shape[1]] = rows
+    return out

@@ -5,14 +5,17 @@ Algorithm 2), and the errors and EAR a batch of such runs reports."""
 from __future__ import annotations
 
 from functools import partial
+from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from spcoa_jax.localize.concept_mcl import SpeechEvidence, Utterances, concept_hooks
+from spcoa_jax.localize.concept_mcl import SpeechEvidence, Utterances, concept_hooks, utterances
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.localize.problem import Problem
+from spcoa_jax.localize.problem import Problem, arrays_only, length_groups, scatter_rows
 from spcoa_jax.metrics import ear, localization_error
+from spcoa_jax.rows import row_width, run_rows
 
 
 @partial(jax.jit, static_argnames=("num_particles", "config", "global_start", "concept_proposal"))
@@ -27,7 +30,7 @@ def localize(key, problem: Problem, evidence: SpeechEvidence | None = None,
     k_run, start = test_run_start(key, problem, num_particles, global_start)
     _, trace = mcl(k_run, start, problem.stream.u, problem.stream.z, problem.model, problem.noise,
                    test_run_config(config, global_start), grid=problem.grid,
-                   **concept_hooks(evidence, spoken, concept_proposal))
+                   **concept_hooks(evidence, spoken, concept_proposal, problem.grid))
     x_true = problem.stream.x_true
     return localization_error(trace.mean, x_true), localization_error(trace.smoothed, x_true)
 
@@ -46,6 +49,42 @@ def test_run_config(config: MCLConfig, global_start: bool) -> MCLConfig:
     """The test run's MCL settings: a globally localizing filter has no known pose to hold on
     to, so it restarts when its cloud has left the free cells (``MCLConfig.restart_lost``)."""
     return config._replace(restart_lost=True) if global_start else config
+
+
+class Rows(NamedTuple):
+    """Errors and smoothed errors [S, T] of S runs, and valid [S, T]: their real steps."""
+
+    err: np.ndarray
+    smoothed: np.ndarray
+    valid: np.ndarray
+
+
+def localize_rows(keys, problems: list[Problem], evidence: SpeechEvidence | None = None,
+                  vocab: tuple[str, ...] = (), word_weights=None, **static) -> Rows:
+    """:func:`localize` of ``problems[s]`` with ``keys[s]``, concept-aided (hearing each
+    problem's test sentences over ``vocab``) where ``evidence`` is given. Problems of one
+    padded length run together, one row at the fixed width (:func:`~spcoa_jax.rows.row_width`),
+    so a run's numbers do not depend on the runs beside it."""
+    parts, valid = [], []
+    for idx, b in length_groups(problems):
+        rows = (keys[idx], arrays_only(b))
+        valid.append((idx, b.valid))
+        if evidence is None:
+            parts.append((idx, run_rows(localize, *rows, chunk=row_width(), **static)))
+            continue
+        steps = b.valid.shape[1]
+        spoken = jax.tree.map(lambda *xs: jnp.stack(xs), *[
+            utterances(steps, t, s, vocab, word_weights)
+            for t, s in zip(b.teach_steps, b.test_sentences)])
+        parts.append((idx, run_rows(_aided, *rows, spoken, shared=(evidence,),
+                                    chunk=row_width(), **static)))
+    n = len(problems)
+    return Rows(*(scatter_rows(n, [(idx, out[j]) for idx, out in parts]) for j in range(2)),
+                scatter_rows(n, valid))
+
+
+def _aided(key, problem, spoken, evidence, **static):
+    return localize(key, problem, evidence, spoken, **static)
 
 
 def summarize(err, err_smoothed, valid, teach_steps) -> dict:
