@@ -441,10 +441,11 @@ def fig8_localization(folder: ResultFolder) -> Figure:
 
 
 def _condition_of(artifact_name: str) -> str:
-    """``lattice_spcoa`` (an artifact name) -> ``lattice/spcoa``; ``mcl_baseline`` stays."""
+    """``lattice_spcoa`` (an artifact name) -> ``lattice/spcoa`` (``bos_spcoa_paper`` ->
+    ``bos/spcoa_paper``: the methods' names hold no ``_``); ``mcl_baseline`` stays."""
     if artifact_name == BASELINE:
         return BASELINE
-    seg, _, model = artifact_name.rpartition("_")
+    seg, _, model = artifact_name.partition("_")
     return f"{seg}/{model}"
 
 

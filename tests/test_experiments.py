@@ -39,7 +39,7 @@ def test_shipped_sigverse_config_loads(sigverse_path):
     assert c.dataset.path == str(sigverse_path)
     assert c.world.source == "dataset" and c.teaching.positions == "dataset"
     assert set(c.speech.methods) == {"lattice", "nbest1", "bos"}
-    assert set(c.gibbs.models) == {"spcoa", "dpm"}
+    assert set(c.gibbs.models) == {"spcoa", "spcoa_paper", "dpm"}
 
 
 def test_noise_sweep_lists_its_points():

@@ -327,3 +327,11 @@ def test_command_prints_one_json_line(run, capsys):
     why = f"{run / 'summary.json'}: missing: expected the artifact written by 'spcoa run'"
     assert captured.err.splitlines() == [f"spcoa plot: skipped {n}: {why}" for n in names]
     assert len(captured.out.splitlines()) == 4
+
+
+def test_the_paper_model_keeps_its_name_through_the_artifacts():
+    from spcoa_jax.plots import _condition_of, method_label
+
+    assert _condition_of("bos_spcoa_paper") == "bos/spcoa_paper"
+    assert _condition_of("lattice_spcoa") == "lattice/spcoa"
+    assert method_label("bos/spcoa_paper", localization=True) == "SpCoA as printed MCL (BoS)"
