@@ -3,9 +3,9 @@
 A problem holds its sensor model composed once (:class:`~spcoa_jax.robot.sensor.SensorModel`,
 e.g. ``Tempered(BeamSkip(LikelihoodField(...)))``), built by :func:`trial_problem` and
 :func:`data_problem` from the presets (:mod:`spcoa_jax.localize.presets`), so a run never
-decides at run time which parts apply. Problems of one source share shapes (after
-:func:`stack` pads the streams), so a batch of trials runs as one ``vmap`` of
-:func:`spcoa_jax.localize.mcl.mcl`.
+decides at run time which parts apply. Problems of one source share shapes once
+:func:`length_groups` has padded each stream to :func:`padded_steps` of its own length, so the
+trials of a group run as one program (:func:`~spcoa_jax.rows.run_rows`).
 """
 
 from __future__ import annotations
