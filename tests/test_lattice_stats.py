@@ -57,8 +57,10 @@ def test_stats_command_sets_real_lattices_beside_the_simulated_recognizer(capsys
     assert real["syllables_per_utterance"] == simulated["syllables_per_utterance"]
     for s in (real, simulated):
         assert 0 <= s["oracle_error"] <= s["viterbi_error"] <= 1
-    # Julius's dictionary held some syllable groups whole (こちら, けいじょ); the simulator none
-    assert 0.05 < real["multi_syllable_arc_share"] < 0.5 and simulated["multi_syllable_arc_share"] == 0
+    # Julius's dictionary held some syllable groups whole (こちら, けいじょ); the simulator joins
+    # arcs as often (calibrated on these lattices: 0.33 against 0.34)
+    assert 0.05 < real["multi_syllable_arc_share"] < 0.5
+    assert abs(simulated["multi_syllable_arc_share"] - real["multi_syllable_arc_share"]) < 0.1
     # the simulator is calibrated to these lattices (recognizer.channel)
     for k in ("nodes_per_syllable", "arcs_per_syllable"):
         assert simulated[k] == pytest.approx(real[k], rel=0.2), k

@@ -104,22 +104,27 @@ def test_recognizer_is_calibrated_on_julius(julius_path):
 
 
 def test_alignment_copies_keep_the_strings_and_their_scores():
-    """One copy without jitter or offset is the lattice itself; an offset moves every arc by it;
-    9 copies without jitter hold several times the nodes, the same best path and oracle."""
+    """One copy without jitter, offset or joins is the lattice itself; an offset moves every arc
+    by it; 9 copies without jitter hold several times the nodes, the same best path and oracle;
+    joined arcs of two syllables add no string, only nodes no word may break at."""
     words = [kana_to_syllables(w) for w in ("ここが", "きょうゆうせき", "です")]
-    (lat,) = recognize(jax.random.key(3), [[s for w in words for s in w]],
-                       channel()._replace(alignments=1, offset=0.0)).lattices
+    plain = channel()._replace(alignments=1, offset=0.0, p_join=0.0)
+    (lat,) = recognize(jax.random.key(3), [[s for w in words for s in w]], plain).lattices
     rng = np.random.default_rng(0)
-    same = align(rng, lat, channel()._replace(alignments=1, offset=0.0, jitter=0.0))
+    same = align(rng, lat, plain._replace(jitter=0.0))
     for a, b in zip(lat, same):
         np.testing.assert_array_equal(a, b)
-    shifted = align(rng, lat, channel()._replace(alignments=1, offset=2.5, jitter=0.0))
+    shifted = align(rng, lat, plain._replace(offset=2.5, jitter=0.0))
     np.testing.assert_allclose(shifted.score, lat.score + 2.5, rtol=1e-6)
-    copied = align(rng, lat, channel()._replace(jitter=0.0, offset=0.0))
+    ref = [s for w in words for s in w]
+    copied = align(rng, lat, plain._replace(alignments=9, jitter=0.0))
     assert copied.n_nodes > 4 * lat.n_nodes
     assert best_path(copied) == best_path(lat)
-    ref = [s for w in words for s in w]
     assert oracle_errors(copied, ref) == oracle_errors(lat, ref)
+    joined = align(rng, lat, plain._replace(jitter=0.0, p_join=1.0))
+    assert lat.joined is None and joined.joined.sum() > lat.n_nodes // 2
+    assert best_path(joined) == best_path(lat)
+    assert oracle_errors(joined, ref) == oracle_errors(lat, ref)
 
 
 def _lengths(lat):

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from spcoa_jax.speech.lattice import chain
+from spcoa_jax.speech.lattice import Arc, chain, from_arcs
 from spcoa_jax.speech.npylm import EOS_BASE, WordModel
-from spcoa_jax.speech.segment import candidates, sample_words
+from spcoa_jax.speech.candidates import candidates, word_scores
+from spcoa_jax.speech.segment import sample_words
 from spcoa_jax.speech.syllables import kana_to_syllables
 from spcoa_jax.speech.type_moves import TypeMoves
 
@@ -69,21 +70,35 @@ def _py_marginal(dishes, d, theta, p0):
     return rec(0, {}, 0, 0)
 
 
-def _exact_posterior(p0, d, theta):
-    """{joint segmentation: probability} of CORPUS under the frozen model."""
+def _exact_posterior(p0, d, theta, acoustic=lambda u, seg: 1.0):
+    """{joint segmentation: probability} of CORPUS under the frozen model, each utterance's
+    segmentation weighted by ``acoustic``."""
     out = {}
     for joint in itertools.product(*(list(_segmentations(u)) for u in CORPUS)):
         by_context: dict = {}
         for words in joint:
             for v, w in zip(["BOS", *words], [*words, "EOS"]):
                 by_context.setdefault(v, []).append(w)
-        out[joint] = math.prod(_py_marginal(ds, d, theta, p0) for ds in by_context.values())
+        out[joint] = (math.prod(_py_marginal(ds, d, theta, p0) for ds in by_context.values())
+                      * math.prod(acoustic(u, seg) for u, seg in enumerate(joint)))
     z = sum(out.values())
     return {k: v / z for k, v in out.items()}
 
 
-def _setup(d=0.8, theta=0.3):
-    cands, types = candidates([chain(list(u)) for u in CORPUS], max_word=MAX_WORD, beam=50.0)
+def _aligned(syl, rng):
+    """A lattice of one string whose every inner boundary sits at two nodes (two alignments), each
+    arc with its own score: a word has several paths between two nodes, and a boundary two
+    nodes to lie at."""
+    n = len(syl)
+    at = lambda i: [0] if i == 0 else [2 * n - 1] if i == n else [2 * i - 1, 2 * i]
+    arcs = [Arc(a, b, (syl[i],), float(rng.normal()))
+            for i in range(n) for a in at(i) for b in at(i + 1)]
+    return from_arcs(arcs, {2 * n - 1: 0.0}, 0)
+
+
+def _setup(d=0.8, theta=0.3, lattices=None):
+    lattices = [chain(list(u)) for u in CORPUS] if lattices is None else lattices
+    cands, types = candidates(lattices, max_word=MAX_WORD, beam=50.0)
     model = _frozen_model(types, d, theta)
     spelled = {tuple(t[t >= 0].tolist()): k for k, t in enumerate(types)}
     p0 = {w: math.exp(model.log_p0(k)) for w, k in spelled.items()}
@@ -153,10 +168,8 @@ def test_hastings_ratio_is_the_proposal_probabilities_ratio():
     assert checked > 100 and min(splits_and_merges.values()) > 30 and uneven > 30
 
 
-def test_blocked_and_type_moves_sample_the_exact_posterior():
-    d, theta = 0.8, 0.3
-    cands, types, model, p0 = _setup(d, theta)
-    exact = _exact_posterior(p0, d, theta)
+def _sample_and_compare(cands, types, model, exact, scale=1.0):
+    """Blocked draws and type moves at ``scale``; their states' frequencies against ``exact``."""
     moves = TypeMoves(cands, types, max_word=MAX_WORD)
     rng = np.random.default_rng(5)
     current = [[] for _ in cands]
@@ -166,9 +179,9 @@ def test_blocked_and_type_moves_sample_the_exact_posterior():
     for sweep in range(sweeps + burn):
         # one utterance by a blocked draw, then type moves: most of the mixing is theirs
         for u in (rng.permutation(len(cands)) if sweep < 2 else [rng.integers(len(cands))]):
-            _blocked_draw(rng, model, moves, cands, current, sigma, u)
+            _blocked_draw(rng, model, moves, cands, current, sigma, u, scale)
         for _ in range(3):
-            moves.step(rng, model, current, sigma)
+            moves.step(rng, model, current, sigma, scale)
         if sweep >= burn:
             drawn.append(_state(cands, types, current))
     keys = sorted(exact, key=exact.get, reverse=True)
@@ -190,12 +203,42 @@ def test_blocked_and_type_moves_sample_the_exact_posterior():
     assert stats.chi2.sf(chi2, p.size - 1) > 1e-3
 
 
-def _blocked_draw(rng, model, moves, cands, current, sigma, u):
+def test_blocked_and_type_moves_sample_the_exact_posterior():
+    d, theta = 0.8, 0.3
+    cands, types, model, p0 = _setup(d, theta)
+    _sample_and_compare(cands, types, model, _exact_posterior(p0, d, theta))
+
+
+def test_type_moves_weigh_the_paths_of_words_and_pieces():
+    """Two alignments of every boundary: a word's paths are summed into one candidate, a split
+    cuts at its best path's node, and the acoustic weights (at an annealing scale, path by path)
+    enter the ratio; the posterior over segmentations sums over where the boundaries lie."""
+    d, theta, scale = 0.8, 0.3, 0.5
+    lattices = [_aligned(u, np.random.default_rng(3 + k)) for k, u in enumerate(CORPUS)]
+    cands, types, model, p0 = _setup(d, theta, lattices)
+    scores = [word_scores(c, scale) for c in cands]
+
+    def acoustic(u, seg):
+        """Sum over the candidate sequences spelling ``seg`` (every choice of boundary nodes)."""
+        c, final = cands[u], cands[u].viterbi.size - 1
+        def rec(node, i):
+            if i == len(seg):
+                return 1.0 if node == final else 0.0
+            return sum(math.exp(scores[u][k]) * rec(int(c.end[k]), i + 1)
+                       for k in range(c.offsets[-2]) if c.start[k] == node
+                       and tuple(int(x) for x in types[c.wtype[k]] if x >= 0) == seg[i])
+        return rec(0, 0)
+
+    assert any(c.member_of is not None for c in cands)  # some words have several paths
+    _sample_and_compare(cands, types, model, _exact_posterior(p0, d, theta, acoustic), scale)
+
+
+def _blocked_draw(rng, model, moves, cands, current, sigma, u, scale=1.0):
     """Utterance u's blocked draw: its words out, a path and segmentation drawn, back in."""
     c = cands[u]
     if current[u]:
         model.remove(rng, c.wtype[current[u]].tolist())
-    current[u] = sample_words(rng, model, c)
+    current[u] = sample_words(rng, model, c, beta=scale)
     model.add(rng, c.wtype[current[u]].tolist())
     sigma[u] = moves.sites(u, current[u])
 

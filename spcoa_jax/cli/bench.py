@@ -19,6 +19,7 @@ from spcoa_jax.concepts.fit import WORD_MODES
 from spcoa_jax.concepts.gibbs import SAMPLERS
 from spcoa_jax.localize.bench import mcl_throughput
 from spcoa_jax.speech.bench import segment_throughput
+from spcoa_jax.speech.segment import TYPE_MOVES
 
 
 def _mcl_options(p: argparse.ArgumentParser) -> None:
@@ -39,7 +40,8 @@ def _segment_options(p: argparse.ArgumentParser) -> None:
                    help="time a folder of real lattices instead (NNN.txt / NNN.fst, isyms.txt, "
                         "fstlist.txt; as spcoa segment --lattices reads it)")
     p.add_argument("--beam", type=float, default=None, help="candidate-word beam (default: gibbs's)")
-    p.add_argument("--type-moves", type=int, default=0, help="type-based proposals after each sweep")
+    p.add_argument("--type-moves", type=int, default=TYPE_MOVES,
+                   help=f"type-based proposals after each sweep (default {TYPE_MOVES})")
 
 
 def _gibbs_options(p: argparse.ArgumentParser) -> None:

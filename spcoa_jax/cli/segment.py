@@ -10,7 +10,7 @@ from spcoa_jax.experiments.results import mean_std
 from spcoa_jax.speech.discovery import discover, recognized, taught
 from spcoa_jax.speech.lattice_folder import FORMATS, corpus_report, read_lattice_folder
 from spcoa_jax.speech.lattice_stats import beside_simulator
-from spcoa_jax.speech.segment import METHODS
+from spcoa_jax.speech.segment import METHODS, TYPE_MOVES
 from spcoa_jax.world.scenario import make_trial
 from spcoa_jax.world.spcodataset import UNITS, load_spcodataset, position_report
 
@@ -29,8 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=METHODS, default="lattice")
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--iterations", type=int, default=100)
-    p.add_argument("--type-moves", type=int, default=0,
-                   help="lattice/nbest1: type-based split/merge proposals after each sweep (0: none)")
+    p.add_argument("--type-moves", type=int, default=TYPE_MOVES,
+                   help=f"lattice/nbest1: type-based split/merge proposals after each sweep (0: none; default {TYPE_MOVES})")
     p.add_argument("--seed-offset", type=int, default=0, help="first seed (tuning on seeds apart from reported ones)")
     p.add_argument("--noise", type=float, default=1.0, help="recognizer noise level (1 = Julius-like)")
     p.add_argument("--out", type=Path, help="folder for the segmentations (seed_S.txt)")

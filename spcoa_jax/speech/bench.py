@@ -13,7 +13,7 @@ from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.lattice_folder import read_lattice_folder
 from spcoa_jax.speech.recognizer import recognize
-from spcoa_jax.speech.segment import gibbs
+from spcoa_jax.speech.segment import TYPE_MOVES, gibbs
 from spcoa_jax.speech.syllables import kana_to_syllables
 from spcoa_jax.world.spcodataset import load_spcodataset
 
@@ -32,7 +32,7 @@ def simulated_corpus(key, n: int):
 
 
 def segment_throughput(iterations: int = 100, utterances: int | None = None,
-                       beam: float | None = None, type_moves: int = 0,
+                       beam: float | None = None, type_moves: int = TYPE_MOVES,
                        lattices: Path | None = None) -> dict:
     """Utterance-iterations per second of ``iterations`` sweeps of ``gibbs`` over a
     :func:`simulated_corpus` of ``utterances`` (default 90), or over the lattice folder
@@ -48,10 +48,8 @@ def segment_throughput(iterations: int = 100, utterances: int | None = None,
         lats = simulated_corpus(jax.random.key(0), 90 if utterances is None else utterances)
     else:
         lats = read_lattice_folder(lattices).lattices
-    options = {} if beam is None else {"beam": beam}
-    if type_moves:
-        options["type_moves"] = type_moves
-    gibbs(jax.random.key(1), lats[:4], 1)  # warm-up (nothing here is compiled)
+    options = {"type_moves": type_moves, **({} if beam is None else {"beam": beam})}
+    gibbs(jax.random.key(1), lats[:4], 1, **options)  # warm-up: the compiled draw loads or compiles
     t, cpu = time.perf_counter(), time.process_time()
     gibbs(jax.random.key(2), lats, iterations, **options)
     seconds, cpu = time.perf_counter() - t, time.process_time() - cpu

@@ -13,7 +13,7 @@ import numpy as np
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.par import par_batch
 from spcoa_jax.speech.recognizer import channel, recognize
-from spcoa_jax.speech.segment import segment
+from spcoa_jax.speech.segment import TYPE_MOVES, segment
 from spcoa_jax.speech.syllables import romaji_to_syllables, sentence_to_words, syllables_to_romaji
 from spcoa_jax.speech.textio import write_text_atomic
 from spcoa_jax.world.tables import numbered_lines
@@ -86,7 +86,7 @@ def heard(key, spoken: Spoken, noise: float = 1.0) -> list:
 
 
 def discover(spoken_of: Callable[[int], Spoken], method: str = "lattice", seeds: int = 1, *,
-             seed_offset: int = 0, iterations: int = 100, type_moves: int = 0,
+             seed_offset: int = 0, iterations: int = 100, type_moves: int = TYPE_MOVES,
              noise: float = 1.0, out: Path | None = None) -> tuple[dict[str, list], int | None]:
     """Segment ``spoken_of(s)`` for each seed s from ``seed_offset`` (recognized with
     ``channel(noise)`` where it has no lattices); ``out``: write each seed's words, one

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from spcoa_jax.speech.ffbs import factors
 from spcoa_jax.speech.pitman_yor import Restaurants, undo
 from spcoa_jax.speech.syllables import S
 
@@ -53,28 +54,33 @@ class WordModel:
         self._uniform = 1.0 / (S + 1)
         self._version = 0  # bumped whenever the spelling model (hence p0) changes
         self._known = (-1, np.zeros(1, np.int64), np.zeros(1))  # (version, sorted types, their log p0)
+        self._memo: tuple[int, dict[int, float]] = (-1, {})  # (version, {type: log p0}) looked up
         self._journal: list = []
 
-    def log_cells(self, h: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """[Z + 1] log p(s | h) of spelling-model cells (context ``h``, syllable ``s``), then a 0
-        for the padding cell."""
-        u, b = self.unigram, self.bigram
-        p1 = (u.c[0] - u.d * u.t[0] + (u.theta + u.d * u.t_total[0]) * self._uniform) / (u.theta + u.c_total[0])
-        p2 = (b.c[h, s] - b.d * b.t[h, s] + (b.theta + b.d * b.t_total[h]) * p1[s]) / (b.theta + b.c_total[h])
-        out = np.zeros(h.size + 1)
-        np.log(p2, out=out[:-1])
-        return out
-
-    def unigram_prob(self, w: np.ndarray, log_p0: np.ndarray) -> np.ndarray:
-        """p1(w) of sorted word types ``w`` (EOS allowed) whose base-measure log-probabilities are
-        ``log_p0``; they are remembered until the spelling model changes, for ``add``."""
-        self._known = (self._version, w, log_p0)
-        return self.word1.predictive(0, w, np.exp(log_p0))
+    def factors(self, types, cell_h, cell_s, spelling, inverse, eos):
+        """p1 [Q+1], lambda of the contexts [Q+1] and of each word [P] of an utterance's sorted
+        word types ``types`` (EOS last), spelled by spelling-model cells ``cell_h``/``cell_s``
+        (``spelling`` indexes them), its words of type ``inverse``, the EOS pseudo-words the slice
+        ``eos`` (``ffbs.factors``). log p0 of the types is remembered until the spelling model
+        changes, for ``add``."""
+        p1, lam_ctx, lam, log_p0 = factors(
+            types, cell_h, cell_s, spelling, inverse, eos.start, eos.stop, self.unigram.state(),
+            self.bigram.state(), self.word1.state(), self.word2.state(), self._uniform, EOS_BASE)
+        self._known = (self._version, types, log_p0)
+        return p1, lam_ctx, lam
 
     def log_p0(self, w: int) -> float:
         """log p0(w) at the current seating (scalar; EOS included)."""
         if w == self.W:
             return math.log(EOS_BASE)
+        if self._memo[0] != self._version:  # the spelling model changed: forget
+            self._memo = (self._version, {})
+        lp = self._memo[1].get(w)
+        if lp is None:
+            lp = self._memo[1][w] = self._log_p0(w)
+        return lp
+
+    def _log_p0(self, w: int) -> float:
         version, types, known = self._known
         if version == self._version:
             k = int(np.searchsorted(types, w))

@@ -40,11 +40,6 @@ class Restaurants:
         self.slot_t = np.zeros(0, np.int64)
         self.journal: list | None = None  # while a list, every seating change is appended (``undo``)
 
-    def predictive(self, h, w, base):
-        """p(w | h) (arrays or scalars; ``base``: the parent's p(w)), eq. of Teh 2006. Dense only."""
-        return ((self.c[h, w] - self.d * self.t[h, w] + (self.theta + self.d * self.t_total[h]) * base)
-                / (self.theta + self.c_total[h]))
-
     def predictive1(self, h: int, w: int, base: float) -> float:
         """Scalar p(w | h), read from the seating (any storage)."""
         sizes = self.tables.get(h, {}).get(w, ())
@@ -62,6 +57,15 @@ class Restaurants:
         h = self.slot_h[live]
         own = (self.slot_c[live] - self.d * self.slot_t[live]) / (self.theta + self.c_total[h])
         return h, self.slot_w[live], own
+
+    def state(self) -> tuple:
+        """The seating as arrays and scalars, for the compiled draw (``ffbs``): dense ``(c, t,
+        c_total, t_total, d, theta)``, else ``(slot_h, slot_w, slot_c, slot_t, c_total, t_total,
+        d, theta)``."""
+        if self.c is not None:
+            return self.c, self.t, self.c_total, self.t_total, self.d, self.theta
+        return (self.slot_h, self.slot_w, self.slot_c, self.slot_t, self.c_total, self.t_total,
+                self.d, self.theta)
 
     def _slot_of(self, h: int, w: int) -> int:
         slot = self._slot.get((h, w))
@@ -144,10 +148,9 @@ class Restaurants:
         c, t = self.c_total[busy], self.t_total[busy]
         x = rng.beta(theta + 1.0, np.maximum(c - 1, 1)) if c.size else np.ones(0)
         x = np.where(c >= 2, x, 1.0)
-        i = np.concatenate([np.arange(1, n) for n in t]) if t.size else np.zeros(0)
+        i = _below(t)
         y = rng.random(i.size) < theta / (theta + d * i)
-        sizes = self.table_sizes()
-        j = np.concatenate([np.arange(1, s) for s in sizes]) if sizes.size else np.zeros(0)
+        j = _below(self.table_sizes())
         z = rng.random(j.size) < (j - 1) / (j - d)
         self.d = float(np.clip(rng.beta(a_d + np.sum(~y), b_d + np.sum(~z)), 1e-3, 0.999))
         self.theta = float(max(rng.gamma(shape + y.sum(), 1.0 / (rate - np.log(x).sum())), 1e-3))
@@ -195,6 +198,12 @@ def undo(journal: list) -> None:
             r._seat(h, w, k, flag)
         r.journal = journal_of_r
     journal.clear()
+
+
+def _below(n: np.ndarray) -> np.ndarray:
+    """1, …, n_0 - 1, then 1, …, n_1 - 1, …: each count's smaller positive integers, in turn."""
+    m = np.maximum(n - 1, 0)
+    return (np.arange(m.sum()) - np.repeat(np.cumsum(m) - m, m) + 1).astype(np.float64)
 
 
 def _draw(rng, weights: list, extra: float) -> int:

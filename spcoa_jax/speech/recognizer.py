@@ -11,7 +11,10 @@ best path. Then, like a real word graph, every node but the start is held at ``a
 nearby times (``align``): each arc joins a copy of its source to the same copy of its
 destination, or to another (``p_cross``), plus one more with ``p_extra``, its score moved by the
 destination copy's ``jitter``; and, as Julius's are, the scores are not normalized (``offset``
-per arc). Calibrated on Julius (``albertB``): see ``channel``.
+per arc). A word graph whose dictionary holds words also has arcs of several syllables, inside
+which no word of the learner's may break: with ``p_join`` an arc and the best-scoring arc after
+it are also offered as one arc of both syllables (before the copies are made). Calibrated on
+Julius (``albertB``): see ``channel``.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ class Channel(NamedTuple):
     p_extra: float = 0.0    # an arc also leads to one more copy
     jitter: float = 0.0     # sd of a destination copy's score shift
     offset: float = 0.0     # added to every arc score (a recognizer's scores are not normalized)
+    p_join: float = 0.0     # an arc and the best arc after it are also one arc of two syllables
 
 
 def channel(noise: float = 1.0) -> Channel:
@@ -53,13 +57,15 @@ def channel(noise: float = 1.0) -> Channel:
 
     At ``noise=1`` the lattices look like Julius's of the albert-B dev folder
     (``spcoa segment --stats``): their best path errs on 18 % of the syllables, their Viterbi
-    path on 30 %; they hold ~7 nodes and ~17 arcs per spoken syllable, and their arc scores have
-    Julius's median and 5-95 % range (history: docs/log.md).
+    path on 30 %; they hold ~7.5 nodes and ~17 syllable arcs per spoken syllable, a third of
+    those inside an arc of two syllables (Julius: a third, inside its dictionary's words), and
+    their arc scores have Julius's median; their 95th percentile is higher (6.6 against 4.6: a
+    joined arc carries both syllables' score). History: docs/log.md.
     """
     p = lambda x: float(np.clip(x * noise, 0.0, 0.95))
     return Channel(p_del=p(0.07), p_ins=p(0.0), p_miss=p(0.105), p_alt=p(0.6), p_skip=p(0.15),
                    p_detour=p(0.15), margin=3.4 / max(noise, 1e-3), temperature=1.0,
-                   alignments=9, p_cross=0.3, p_extra=0.15, jitter=1.0, offset=3.6)
+                   alignments=5, p_cross=0.3, p_extra=0.15, jitter=1.0, offset=3.6, p_join=0.28)
 
 
 _ONSET_GROUPS = ("k g ky gy", "s z sh j ch ts", "t d ch ts n r", "m n N ny my", "b p m f h w by py my hy",
@@ -179,36 +185,56 @@ def recognize(key, utterances: Sequence[Sequence[int]], ch: Channel | None = Non
                              Channel(*map(jnp.float32, ch)), n_heard)
     batch = LatticeBatch(*(np.asarray(a) for a in arrays))
     lattices = unstack(batch)
-    if ch.alignments > 1 or ch.jitter or ch.offset:  # else ``align`` would change nothing
+    if ch.alignments > 1 or ch.jitter or ch.offset or ch.p_join:  # else ``align`` would change nothing
         rng = host_rng(jax.random.bits(jax.random.fold_in(key, 1), (4,), jnp.uint32))
         lattices = [align(rng, l, ch) for l in lattices]
     return Recognition(lattices, [best_path(l) for l in lattices], batch)
 
 
 def align(rng: np.random.Generator, lat: Lattice, ch: Channel) -> Lattice:
-    """The lattice with every node but the start held at ``ch.alignments`` copies (a word graph's
-    nearby boundary times) and ``ch.offset`` added to every arc score (see the module's text).
-    Copies of node n >= 1 are 1 + (n - 1) A + a, so the order stays topological."""
+    """The lattice with arcs of two syllables joined (``ch.p_join``), every node but the start
+    held at ``ch.alignments`` copies (a word graph's nearby boundary times) and ``ch.offset`` added
+    to every arc score (see the module's text). Copies of node n >= 1 are 1 + (n - 1) A + a, so
+    the order stays topological."""
     A = int(ch.alignments)
     n = lat.n_nodes
+    src, dst, labels, score = _join(rng, lat, ch.p_join)
     copies = np.where(np.arange(n) == 0, 1, A)
     first = np.concatenate([[0], 1 + (np.arange(1, n) - 1) * A])
     shift = ch.jitter * rng.standard_normal((n, A))
     # one row per (arc, copy of its source): the same copy of the destination, or another
-    arc = np.repeat(np.arange(lat.src.size), copies[lat.src])
-    a = np.arange(arc.size) - np.repeat(np.cumsum(copies[lat.src]) - copies[lat.src], copies[lat.src])
+    arc = np.repeat(np.arange(src.size), copies[src])
+    a = np.arange(arc.size) - np.repeat(np.cumsum(copies[src]) - copies[src], copies[src])
     u = rng.random((arc.size, 3))
-    b = np.where((lat.src[arc] == 0) | (u[:, 0] < ch.p_cross), (u[:, 1] * A).astype(int), a)
+    b = np.where((src[arc] == 0) | (u[:, 0] < ch.p_cross), (u[:, 1] * A).astype(int), a)
     extra = (u[:, 2] < ch.p_extra) & (A > 1)  # one more copy: another than ``b``
     b2 = (b + 1 + rng.integers(0, max(A - 1, 1), arc.size)) % A
     arc, a, b = np.concatenate([arc, arc[extra]]), np.concatenate([a, a[extra]]), np.concatenate([b, b2[extra]])
-    src, dst = lat.src[arc], lat.dst[arc]
-    score = lat.score[arc] + shift[dst, b] + ch.offset
+    moved = score[arc] + shift[dst[arc], b] + ch.offset * np.array([len(labels[k]) for k in arc])
     final = np.full(1 + (n - 1) * A, -np.inf, np.float32)
     fin = np.flatnonzero(np.isfinite(lat.final))
     for f in fin:
         final[first[f]:first[f] + copies[f]] = lat.final[f]
-    arcs = [Arc(int(first[s] + x), int(first[d] + y), (int(l),), float(w))
-            for s, d, x, y, l, w in zip(src, dst, a, b, lat.label[arc], score)]
+    arcs = [Arc(int(first[src[k]] + x), int(first[dst[k]] + y), labels[k], float(w))
+            for k, x, y, w in zip(arc, a, b, moved)]
     return from_arcs(arcs, {int(k): float(final[k]) for k in np.flatnonzero(np.isfinite(final))}, 0,
                      allow_empty=True)
+
+
+def _join(rng: np.random.Generator, lat: Lattice, p_join: float):
+    """The lattice's arcs as (src, dst, label tuples, score), and with probability ``p_join`` per
+    arc one more: that arc and the best-scoring arc leaving its destination, as one arc of both
+    syllables with their summed score."""
+    src, dst, score = lat.src.astype(np.int64), lat.dst.astype(np.int64), lat.score.astype(np.float64)
+    labels = [(int(l),) for l in lat.label]
+    if p_join <= 0.0 or src.size == 0:
+        return src, dst, labels, score
+    best = np.full(lat.n_nodes, -1)
+    order = np.lexsort((score, src))  # by source, the best-scoring arc last
+    best[src[order]] = order
+    nxt = best[dst]
+    join = (rng.random(src.size) < p_join) & (nxt >= 0)
+    i, j = np.flatnonzero(join), nxt[join]
+    return (np.concatenate([src, src[i]]), np.concatenate([dst, dst[j]]),
+            labels + [labels[x] + labels[y] for x, y in zip(i, j)],
+            np.concatenate([score, score[i] + score[j]]))

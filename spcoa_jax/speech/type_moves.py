@@ -9,16 +9,19 @@ The move. A *site* is a boundary inside a word token (a word of K syllables has 
 of adjacent word tokens whose lengths sum to at most ``max_word``; Sigma(x) is the set of all sites
 of the state x. A site names a split ``w -> a c`` (the word ``w``, its prefix ``a`` and suffix ``c``).
 Draw a site uniformly from Sigma(x); the proposal x' = f(x) splits every token of ``w`` into
-``a c`` and merges every adjacent pair ``a c`` into ``w``, along the same lattice arcs, so the
-paths and their acoustic scores do not change. f is an involution (it is checked; where it is
-not, as with overlapping pairs ``a a a``, or where a piece is no candidate word of its utterance,
-the move is rejected). With m(x) the number of sites of x that name (w, a, c), the proposal
-probability is m(x) / |Sigma(x)|, so the Metropolis-Hastings ratio is
+``a c`` and merges every adjacent pair ``a c`` into ``w``. A token is a candidate word between
+two nodes (its paths summed, ``candidates.candidates``), so a split cuts it at the node its best
+path reaches after ``a``'s syllables, and a merge joins the two words' outer nodes. f is an
+involution (it is checked; where it is not, as with overlapping pairs ``a a a`` or a pair cut
+elsewhere than at the merged word's best path, or where a piece is no candidate word of its
+utterance, the move is rejected). With m(x) the number of sites of x that name (w, a, c), the
+proposal probability is m(x) / |Sigma(x)|, so the Metropolis-Hastings ratio is
 
     pi(x') m(x') |Sigma(x)| / (pi(x) m(x) |Sigma(x')|),
 
-where pi is the language model's joint probability of the affected utterances' words given the
-others'.
+where pi is the joint probability of the affected utterances' words given the others': the
+language model's, times each word's acoustic weight at the sweep's inverse temperature
+(``candidates.word_scores``; a word and its two pieces sum over different paths).
 
 What pi is here. The model keeps explicit Pitman-Yor seatings (``npylm.WordModel``), so the
 chain's state is (words, seating). The affected utterances' customers are removed, last first
@@ -41,19 +44,21 @@ from typing import Sequence
 
 import numpy as np
 
+from spcoa_jax.speech.candidates import word_scores
 from spcoa_jax.speech.npylm import WordModel
 from spcoa_jax.speech.syllables import S
 
 
 class TypeMoves:
-    """Type moves over utterances' ``Candidates`` (from ``segment.candidates``) and their type table."""
+    """Type moves over utterances' ``Candidates`` (from ``candidates.candidates``) and their type table."""
 
     def __init__(self, cands: Sequence, types: np.ndarray, max_word: int):
         self.cands, self.max_word = cands, max_word
         self.length = np.append((types >= 0).sum(1), 0)  # syllables of each type; EOS (W) has none
         self._radix = (S + 2) ** np.arange(max_word)
         self._codes = ((types + 1) * self._radix).sum(1)  # sorted: ``candidates`` made them by np.unique
-        self._by_arcs: dict[int, dict[bytes, int]] = {}
+        self._lookup: dict[int, tuple] = {}  # per utterance: ``_tables``
+        self._scores: dict[int, tuple[float, np.ndarray]] = {}  # per utterance: scale, word_scores
         self._types_of: dict[int, set] = {}  # each utterance's word types, as of ``sites``
         self.proposed = self.accepted = 0
 
@@ -62,23 +67,27 @@ class TypeMoves:
         self._types_of[u] = set(self.cands[u].wtype[list(words)].tolist())
         return self._sites(u, words)
 
-    def step(self, rng, model: WordModel, current: list[list[int]], sigma: np.ndarray) -> bool:
+    def step(self, rng, model: WordModel, current: list[list[int]], sigma: np.ndarray,
+             scale: float = 1.0) -> bool:
         """One proposal, accepted or not by MH; ``current`` (each utterance's words) and
-        ``sigma`` (each one's ``sites``) are updated in place when it is accepted."""
+        ``sigma`` (each one's ``sites``) are updated in place when it is accepted. ``scale``:
+        the acoustic weight times the inverse temperature of the sweep."""
         total = int(sigma.sum())
         if total == 0:
             return False
         self.proposed += 1
         u = min(int(np.searchsorted(np.cumsum(sigma), rng.random() * total, side="right")), sigma.size - 1)
-        proposal = self.propose(current, sigma, u, int(rng.integers(sigma[u])))
+        proposal = self.propose(current, sigma, u, int(rng.integers(sigma[u])), rng, scale)
         if proposal is None:
             return False
         new, log_hastings = proposal
         affected = sorted(new)
+        log_acoustic = sum(self._acoustic(v, scale, new[v]) - self._acoustic(v, scale, current[v])
+                           for v in affected)
         model.begin()
         log_old = sum(model.remove(rng, self._wtypes(v, current[v]), score=True) for v in reversed(affected))
         log_new = sum(model.add(rng, self._wtypes(v, new[v]), score=True) for v in affected)
-        if math.log(rng.random()) < log_new - log_old + log_hastings:
+        if math.log(rng.random()) < log_new - log_old + log_acoustic + log_hastings:
             model.commit()
             for v in affected:
                 current[v], sigma[v] = new[v], self.sites(v, new[v])
@@ -87,14 +96,17 @@ class TypeMoves:
         model.undo()
         return False
 
-    def propose(self, current: Sequence[Sequence[int]], sigma: np.ndarray, u: int, r: int):
+    def propose(self, current: Sequence[Sequence[int]], sigma: np.ndarray, u: int, r: int,
+                rng=None, scale: float = 1.0):
         """The proposal named by site ``r`` of utterance ``u``: ({utterance: its new words} for
         the utterances it changes, log T(x | x') - log T(x' | x)), or None where it is rejected
-        outright (no such types, not an involution, a piece not a word of its lattice)."""
+        outright (no such types, not an involution, a piece not a word of its lattice). ``rng``
+        draws where a split cuts a word of several paths (``_cuts``; None where every word has
+        one cut), at the acoustic ``scale``."""
         named = self._name(u, current[u], r)
         if named is None:
             return None
-        new, m_old, m_new, total_new = {}, 0, 0, int(sigma.sum())
+        new, m_old, m_new, total_new, log_cuts = {}, 0, 0, int(sigma.sum()), 0.0
         w, a, c = named
         for v, words in enumerate(current):
             seen = self._types_of.get(v, ())
@@ -103,13 +115,18 @@ class TypeMoves:
             m = self._count(v, words, *named)
             if m == 0:
                 continue
-            swapped = self._swap(v, words, *named)
-            if swapped is None or self._swap(v, swapped, *named) != list(words):
+            forward = self._swap(v, words, *named, scale, rng=rng)
+            if forward is None:
+                return None
+            swapped, merged_at, log_q = forward
+            back = self._swap(v, swapped, *named, scale, cuts=merged_at)
+            if back is None or back[0] != list(words):
                 return None
             new[v] = swapped
             m_old, m_new = m_old + m, m_new + self._count(v, swapped, *named)
             total_new += self._sites(v, swapped) - int(sigma[v])
-        return new, math.log(m_new * int(sigma.sum()) / (m_old * total_new))
+            log_cuts += back[2] - log_q
+        return new, math.log(m_new * int(sigma.sum()) / (m_old * total_new)) + log_cuts
 
     def _sites(self, u: int, words) -> int:
         k = self.length[self.cands[u].wtype[list(words)]]
@@ -159,38 +176,98 @@ class TypeMoves:
         t = self.cands[u].wtype[list(words)]
         return int((t == w).sum() + ((t[:-1] == a) & (t[1:] == c)).sum())
 
-    def _swap(self, u: int, words, w: int, a: int, c: int):
-        """f: every ``w`` split into ``a c``, every pair ``a c`` merged into ``w``, left to right,
-        along the same arcs; None when a piece is not a candidate word of the utterance."""
+    def _swap(self, u: int, words, w: int, a: int, c: int, scale: float, rng=None, cuts=None):
+        """f: every ``w`` split into ``a c``, every pair ``a c`` merged into ``w``, left to right:
+        (the new words, {(start, end) of each merged word: the node its pair met at}, the log
+        probability of the cuts drawn). A split cuts where ``cuts`` says, else at a node drawn by
+        ``_cuts``. None when a piece is not a candidate word of the utterance."""
         cand = self.cands[u]
         t = cand.wtype[list(words)].tolist()
-        out, i = [], 0
+        out, merged_at, log_q, i = [], {}, 0.0, 0
         while i < len(words):
             k = words[i]
             if t[i] == w:
-                arcs = cand.arcs[k][:self.length[w]]
-                pieces = (self._word(u, arcs[:self.length[a]]), self._word(u, arcs[self.length[a]:]))
-                if None in pieces:
+                s, e = int(cand.start[k]), int(cand.end[k])
+                nodes, log_p = self._cuts(u, s, e, a, c, scale)
+                if cuts is not None:
+                    at = np.flatnonzero(nodes == cuts.get((s, e), -1))
+                    if at.size == 0:
+                        return None
+                    pick = int(at[0])
+                elif nodes.size == 1:
+                    pick = 0
+                elif nodes.size:
+                    pick = min(int(np.searchsorted(np.cumsum(np.exp(log_p)), rng.random(), side="right")), nodes.size - 1)
+                else:
                     return None
-                out += pieces
+                cut = int(nodes[pick])
+                out += [self._word(u, s, cut, a), self._word(u, cut, e, c)]
+                log_q += float(log_p[pick])
                 i += 1
             elif i + 1 < len(words) and t[i] == a and t[i + 1] == c:
-                arcs = np.concatenate([cand.arcs[k][:self.length[a]], cand.arcs[words[i + 1]][:self.length[c]]])
-                merged = self._word(u, arcs)
+                s, e = int(cand.start[k]), int(cand.end[words[i + 1]])
+                merged = self._word(u, s, e, w)
                 if merged is None:
                     return None
                 out.append(merged)
+                merged_at[s, e] = int(cand.end[k])
                 i += 2
             else:
                 out.append(k)
                 i += 1
-        return out
+        return out, merged_at, log_q
 
-    def _word(self, u: int, arcs: np.ndarray):
-        """The candidate word of utterance ``u`` along exactly these arcs, or None."""
-        table = self._by_arcs.get(u)
+    def _cuts(self, u: int, start: int, end: int, a: int, c: int, scale: float):
+        """Where a word from node ``start`` to ``end`` may be cut into ``a c``: the nodes where a
+        candidate ``a`` from ``start`` meets a candidate ``c`` to ``end``, and the log probability
+        of each, proportional to the two pieces' acoustic weight at ``scale``."""
+        cand, width = self.cands[u], self.length.size + 1
+        lo = (start * width + a) * (cand.viterbi.size + 1)
+        words, keys = self._tables(u)[2]
+        pieces = words[np.searchsorted(keys, lo):np.searchsorted(keys, lo + cand.viterbi.size + 1)]
+        nodes, weights = [], []
+        score = self._word_scores(u, scale)
+        for k in pieces:
+            rest = self._word(u, int(cand.end[k]), end, c)
+            if rest is not None:
+                nodes.append(int(cand.end[k]))
+                weights.append(score[k] + score[rest])
+        weights = np.array(weights)
+        if weights.size:
+            weights -= weights.max() + math.log(np.exp(weights - weights.max()).sum())
+        return np.array(nodes, np.int64), weights
+
+    def _tables(self, u: int):
+        """Utterance ``u``'s candidate words looked up by (start, end, type) and by (start, type,
+        end): sorted codes and the words in that order."""
+        table = self._lookup.get(u)
         if table is None:
-            a = self.cands[u].arcs
-            real = np.flatnonzero(a[:, 0] >= 0)
-            table = self._by_arcs[u] = {a[k][a[k] >= 0].tobytes(): int(k) for k in real}
-        return table.get(np.ascontiguousarray(arcs, np.int64).tobytes())
+            cand = self.cands[u]
+            n, width = cand.viterbi.size + 1, self.length.size + 1
+            real = cand.offsets[n - 1]  # the EOS pseudo-words come last
+            start, end, wt = cand.start[:real], cand.end[:real], cand.wtype[:real]
+            code = (start * n + end) * width + wt
+            order = np.argsort(code)
+            code2 = (start * width + wt) * n + end
+            order2 = np.argsort(code2)
+            table = self._lookup[u] = (code[order], order, (order2, code2[order2]))
+        return table
+
+    def _word(self, u: int, start: int, end: int, w: int):
+        """The candidate word of type ``w`` of utterance ``u`` from node ``start`` to ``end``, or
+        None."""
+        codes, order, _ = self._tables(u)
+        code = (int(start) * (self.cands[u].viterbi.size + 1) + int(end)) * (self.length.size + 1) + int(w)
+        k = int(np.searchsorted(codes, code))
+        return int(order[k]) if k < codes.size and codes[k] == code else None
+
+    def _acoustic(self, u: int, scale: float, words) -> float:
+        """The summed log acoustic weight of ``words`` at ``scale``."""
+        return float(self._word_scores(u, scale)[list(words)].sum())
+
+    def _word_scores(self, u: int, scale: float) -> np.ndarray:
+        """``candidates.word_scores`` of utterance ``u``, kept while the scale stays."""
+        cached = self._scores.get(u)
+        if cached is None or cached[0] != scale:
+            cached = self._scores[u] = (scale, word_scores(self.cands[u], scale))
+        return cached[1]
