@@ -42,16 +42,16 @@ class Candidates(NamedTuple):
     type_offsets: np.ndarray  # [Q + 2] words of local type q are by_type[type_offsets[q]:…[q+1]]
     end_code: np.ndarray  # [P] sorted end * (Q + 1) + inverse of the real words
     end_order: np.ndarray  # [P] the word of each ``end_code``
-    arcs: np.ndarray      # [P, max_word] each word's arcs (indices into the lattice), -1 padded
+    arcs: np.ndarray      # [P, max_word] the arcs of each word's best path (lattice indices), -1 padded
     best_ac: np.ndarray   # [P] the best path's summed log-score (``ac`` sums over paths: merged)
     member_of: np.ndarray | None  # [M] the candidate of each merged path (None: nothing merged)
     member_ac: np.ndarray | None  # [M] and that path's summed log-score
-    arc_dst: np.ndarray   # [A] the node each lattice arc ends at, as a state (-1: inside a word)
+    arc_dst: np.ndarray   # [A] the node each lattice arc ends at, as a state (-1: none there)
 
 
 def _enumerate(lat: Lattice, max_word: int, beam: float, whole_arcs: bool = True):
-    """All paths of 1..max_word arcs: (start, end, ac, code [P]: the syllables packed by
-    ``_pack``, arcs [P, max_word]: the arcs' indices in ``lat``, -1 padded). ``whole_arcs``: no
+    """All paths of 1..max_word arcs: (start, end, ac, code [P]: the syllables packed as
+    ``_BASE`` says, arcs [P, max_word]: the arcs' indices in ``lat``, -1 padded). ``whole_arcs``: no
     path starts or ends at a ``joined`` node (inside a recognizer's multi-syllable arc).
 
     Level k extends level k-1 by one arc and keeps a pointer to its parent; the arcs are read

@@ -7,9 +7,10 @@
   Arc scores are scaled by an acoustic-model weight ``amw``; the acoustic scores are annealed
   (their inverse temperature rises from ``beta0`` to 1; the language model is not tempered, which
   keeps the bigram's forward sum factorized, see ``sample_words``), and the Pitman-Yor
-  hyper-parameters are resampled after every sweep. Optionally (``type_moves``), type-based
-  split/merge moves of whole word types run between the sweeps (``type_moves.TypeMoves``). The
-  result is each utterance's most probable path and segmentation under the final model.
+  hyper-parameters are resampled after every sweep. Between the sweeps, ``type_moves`` type-based
+  split/merge moves change every occurrence of one word type at once (``type_moves.TypeMoves``;
+  ``TYPE_MOVES`` by default). The result is each utterance's most probable path and
+  segmentation under the final model.
 - ``nbest1``: the same sampler on the recognizer's 1-best string (1-best NPYLM).
 - ``bos``: bag of syllables, every syllable of the 1-best is a word.
 

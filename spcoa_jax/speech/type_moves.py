@@ -40,13 +40,27 @@ the blocked draw scores an utterance's words at the others' seating (latticelm),
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from spcoa_jax.speech.candidates import word_scores
 from spcoa_jax.speech.npylm import WordModel
 from spcoa_jax.speech.syllables import S
+
+
+class _Lookup(NamedTuple):
+    """An utterance's candidate words by sorted codes: of (start, end, type), and of (start, type,
+    end) (so that the words of one type from one node form a range)."""
+    by_ends: np.ndarray
+    at_ends: np.ndarray   # the word of each ``by_ends`` code
+    by_start: np.ndarray
+    at_start: np.ndarray  # the word of each ``by_start`` code
+
+
+def _draw(rng, log_p: np.ndarray) -> int:
+    """An index drawn with probabilities ``exp(log_p)`` (normalized)."""
+    return min(int(np.searchsorted(np.cumsum(np.exp(log_p)), rng.random(), side="right")), log_p.size - 1)
 
 
 class TypeMoves:
@@ -57,7 +71,7 @@ class TypeMoves:
         self.length = np.append((types >= 0).sum(1), 0)  # syllables of each type; EOS (W) has none
         self._radix = (S + 2) ** np.arange(max_word)
         self._codes = ((types + 1) * self._radix).sum(1)  # sorted: ``candidates`` made them by np.unique
-        self._lookup: dict[int, tuple] = {}  # per utterance: ``_tables``
+        self._lookup: dict[int, _Lookup] = {}  # per utterance: ``_tables``
         self._scores: dict[int, tuple[float, np.ndarray]] = {}  # per utterance: scale, word_scores
         self._types_of: dict[int, set] = {}  # each utterance's word types, as of ``sites``
         self.proposed = self.accepted = 0
@@ -189,16 +203,12 @@ class TypeMoves:
             if t[i] == w:
                 s, e = int(cand.start[k]), int(cand.end[k])
                 nodes, log_p = self._cuts(u, s, e, a, c, scale)
-                if cuts is not None:
+                if cuts is not None:  # the reverse of a merge: the cut its pair met at
                     at = np.flatnonzero(nodes == cuts.get((s, e), -1))
-                    if at.size == 0:
-                        return None
-                    pick = int(at[0])
-                elif nodes.size == 1:
-                    pick = 0
-                elif nodes.size:
-                    pick = min(int(np.searchsorted(np.cumsum(np.exp(log_p)), rng.random(), side="right")), nodes.size - 1)
+                    pick = int(at[0]) if at.size else None
                 else:
+                    pick = _draw(rng, log_p) if nodes.size > 1 else 0 if nodes.size else None
+                if pick is None:
                     return None
                 cut = int(nodes[pick])
                 out += [self._word(u, s, cut, a), self._word(u, cut, e, c)]
@@ -223,8 +233,9 @@ class TypeMoves:
         of each, proportional to the two pieces' acoustic weight at ``scale``."""
         cand, width = self.cands[u], self.length.size + 1
         lo = (start * width + a) * (cand.viterbi.size + 1)
-        words, keys = self._tables(u)[2]
-        pieces = words[np.searchsorted(keys, lo):np.searchsorted(keys, lo + cand.viterbi.size + 1)]
+        table = self._tables(u)
+        pieces = table.at_start[np.searchsorted(table.by_start, lo):
+                                np.searchsorted(table.by_start, lo + cand.viterbi.size + 1)]
         nodes, weights = [], []
         score = self._word_scores(u, scale)
         for k in pieces:
@@ -237,9 +248,9 @@ class TypeMoves:
             weights -= weights.max() + math.log(np.exp(weights - weights.max()).sum())
         return np.array(nodes, np.int64), weights
 
-    def _tables(self, u: int):
+    def _tables(self, u: int) -> "_Lookup":
         """Utterance ``u``'s candidate words looked up by (start, end, type) and by (start, type,
-        end): sorted codes and the words in that order."""
+        end)."""
         table = self._lookup.get(u)
         if table is None:
             cand = self.cands[u]
@@ -250,16 +261,16 @@ class TypeMoves:
             order = np.argsort(code)
             code2 = (start * width + wt) * n + end
             order2 = np.argsort(code2)
-            table = self._lookup[u] = (code[order], order, (order2, code2[order2]))
+            table = self._lookup[u] = _Lookup(code[order], order, code2[order2], order2)
         return table
 
     def _word(self, u: int, start: int, end: int, w: int):
         """The candidate word of type ``w`` of utterance ``u`` from node ``start`` to ``end``, or
         None."""
-        codes, order, _ = self._tables(u)
+        table = self._tables(u)
         code = (int(start) * (self.cands[u].viterbi.size + 1) + int(end)) * (self.length.size + 1) + int(w)
-        k = int(np.searchsorted(codes, code))
-        return int(order[k]) if k < codes.size and codes[k] == code else None
+        k = int(np.searchsorted(table.by_ends, code))
+        return int(table.at_ends[k]) if k < table.by_ends.size and table.by_ends[k] == code else None
 
     def _acoustic(self, u: int, scale: float, words) -> float:
         """The summed log acoustic weight of ``words`` at ``scale``."""
