@@ -58,6 +58,7 @@ BAD = [
     ("[mcl]\nspeech_likelihood = \"marginal\"\n", "mcl.speech_likelihood", "expected one of"),
     ("[speech]\nmethods = [\"lattice\", \"words\"]\n", "speech.methods", "expected distinct"),
     ("[speech]\nmethods = \"lattice\"\n", "speech.methods", "list of strings"),
+    ("[speech]\ntype_moves = -1\n", "speech.type_moves", ">= 0"),
     ("[world]\nsource = \"moon\"\n", "world.source", "expected one of"),
     ("[world]\nsource = \"dataset\"\n[dataset]\npath = \"/nonexistent/SpCo\"\n", "dataset.path",
      "does not exist"),

@@ -23,7 +23,7 @@ from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import CONCEPT_MCL
 from spcoa_jax.tomlfile import read_toml
-from spcoa_jax.speech.segment import METHODS
+from spcoa_jax.speech.segment import METHODS, TYPE_MOVES
 
 MODELS = ("spcoa", "spcoa_paper", "dpm")
 """Spatial-concept models: the engine's SpCoA (positions and words), the paper's model as printed,
@@ -69,6 +69,7 @@ class Speech:
     noise: float = 1.0       # recognizer error rates scaled by this (1 = Julius-like)
     methods: tuple = METHODS
     iterations: int = 100    # segmentation sweeps (lattice, nbest1)
+    type_moves: int = TYPE_MOVES  # type-based split/merge moves after each sweep (0: none)
 
 
 @dataclass(frozen=True)
@@ -146,8 +147,8 @@ _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "spe
              "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
              "mcl.max_vocab", "distributed.num_processes", "gibbs.alpha", "gibbs.gamma",
              "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
-_NON_NEGATIVE = {"experiment.first_trial", "speech.noise", "gibbs.anneal", "gibbs.split_merge",
-                 "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
+_NON_NEGATIVE = {"experiment.first_trial", "speech.noise", "speech.type_moves", "gibbs.anneal",
+                 "gibbs.split_merge", "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}
 
 

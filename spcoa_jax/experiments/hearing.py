@@ -72,7 +72,8 @@ def hear(config, key, inp, methods) -> dict[str, Heard]:
     for method in methods:
         start = time.perf_counter()
         k_seg = jax.random.fold_in(jax.random.fold_in(key, SEGMENT), METHODS.index(method))
-        seg = segment(k_seg, lattices, method=method, iterations=config.speech.iterations)
+        seg = segment(k_seg, lattices, method=method, iterations=config.speech.iterations,
+                      type_moves=config.speech.type_moves)
         syllables = [tuple(romaji_to_syllables(v)) for v in seg.vocab]
         par = float(par_batch(inp.reference, seg.words).mean())
         counts = np.asarray(seg.O).sum(0)

@@ -5,10 +5,11 @@ Why compiled (numba) and not numpy or JAX: a blocked Gibbs sweep draws the utter
 another, each given the counts the previous draw left, so the work is a chain of small,
 data-dependent loops (a thousand candidate words, a few hundred seen bigrams, a walk back through
 the nodes). numpy spent its time in ~40 calls of a few microseconds each per draw, and a JAX
-program would pay its dispatch and a recompile for every lattice shape. Compiled, the draw of a
-real Julius lattice (~2,500 candidates) takes ~0.1 ms, 5x less than in numpy (``spcoa bench
-segment``); the seating stays in Python (``pitman_yor``), where the hierarchy's tables come and
-go.
+program would pay its dispatch and a recompile for every lattice shape. Compiled, a draw on the
+real Julius lattices (~1,200 candidates each) takes 40-60 us against 350 us in numpy, and ~140 us
+against ~400 us while the acoustics are annealed (each merged candidate's paths are then weighed
+one by one: docs/log.md); the seating stays in Python (``pitman_yor``), where the hierarchy's
+tables come and go.
 
 A restaurant level is passed as a tuple: dense ``(c, t, c_total, t_total, d, theta)`` (a context
 row of ``c``/``t`` per context), or for the word bigram, whose pairs are sparse, ``(slot_h,
