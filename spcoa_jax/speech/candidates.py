@@ -15,6 +15,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech import ffbs
 from spcoa_jax.speech.lattice import Lattice
 from spcoa_jax.speech.npylm import PAD_CELL, spelling_pairs
 from spcoa_jax.speech.syllables import S
@@ -97,6 +98,11 @@ _BASE = S + 2
 for words of up to 9 syllables, and sorted as the rows reversed (most significant syllable last)."""
 
 
+def pack(rows: np.ndarray) -> np.ndarray:
+    """[..., K] words as syllable ids (-1 padded) -> [...] their ``_BASE`` codes."""
+    return ((rows + 1) * _BASE ** np.arange(rows.shape[-1])).sum(-1)
+
+
 def _unpack(code: np.ndarray, max_word: int) -> np.ndarray:
     """[P] packed words -> [P, max_word] syllable ids, -1 padded."""
     return (code[:, None] // _BASE ** np.arange(max_word)) % _BASE - 1
@@ -133,20 +139,17 @@ def _merge_paths(start, end, ac, wt, arcs, n_types: int):
 
 
 def _sum_paths(best, member_of, member_ac, scale: float = 1.0):
-    """log sum over each candidate's paths of exp(scale * their log-score)."""
+    """log sum over each candidate's paths of exp(scale * their log-score) (merging, at scale 1)."""
     return scale * best + np.log(np.bincount(member_of, weights=np.exp(scale * (member_ac - best[member_of])),
                                              minlength=best.size))
 
 
 def word_scores(cand: Candidates, scale: float) -> np.ndarray:
     """[P] each candidate's log acoustic weight at inverse temperature × weight ``scale``: the
-    log of the sum over its paths of exp(scale · path score), as without merging."""
-    if cand.member_of is None or scale == 1.0:
-        return scale * cand.ac
-    out = scale * cand.ac
-    real = cand.offsets[-2]  # the EOS pseudo-words come last
-    out[:real] = _sum_paths(cand.best_ac[:real], cand.member_of, cand.member_ac, scale)
-    return out
+    log of the sum over its paths of exp(scale · path score), as without merging
+    (``ffbs.word_scores``, which the draw uses too)."""
+    members = (np.zeros(0, np.int64), np.zeros(0)) if cand.member_of is None else (cand.member_of, cand.member_ac)
+    return ffbs.word_scores(scale, cand.ac, cand.best_ac, *members, cand.offsets[-2])
 
 
 def candidates(lattices: Sequence[Lattice], max_word: int = 8, beam: float = 6.0,

@@ -107,6 +107,22 @@ def _walk_pairs(types, start, by_type, type_offsets, end_code, end_order, word2,
 
 
 @_jit
+def word_scores(scale, ac, best_ac, member_of, member_ac, real):
+    """[P] each candidate's log acoustic weight at ``scale`` (inverse temperature × weight): the
+    log of the sum over its paths of exp(scale · path score), as without merging. ``ac`` holds
+    that at scale 1; the first ``real`` candidates are words (their paths ``member_of`` /
+    ``member_ac``, none where nothing was merged), the rest the EOS pseudo-words."""
+    score = scale * ac
+    if member_of.size and scale != 1.0:
+        acc = np.zeros(real)
+        for m in range(member_of.size):
+            acc[member_of[m]] += math.exp(scale * (member_ac[m] - best_ac[member_of[m]]))
+        for p in range(real):
+            score[p] = scale * best_ac[p] + math.log(acc[p])
+    return score
+
+
+@_jit
 def _pick(u, weights, lo, hi):
     """Index in lo:hi drawn proportionally to ``weights[lo:hi]`` (negatives as 0) by uniform ``u``."""
     total = 0.0
@@ -131,17 +147,11 @@ def draw(u, scale, nats, start, end, inverse, offsets, ac, best_ac, member_of, m
     sum over seen j of delta_jk alpha_j), A(n) = sum of lambda_j alpha_j over the words ending at
     n (A(0) = lambda of BOS): one pass over the nodes in order. ``phi`` is a node potential that
     keeps the sums near 1 and cancels out of every draw; merged candidates weigh their paths at
-    this ``scale`` one by one (as ``candidates.word_scores``)."""
+    this ``scale`` one by one (``word_scores``)."""
     n = viterbi.size
     n_words = start.size
     real = offsets[n]
-    score = scale * ac
-    if member_of.size and scale != 1.0:
-        acc = np.zeros(real)
-        for m in range(member_of.size):
-            acc[member_of[m]] += math.exp(scale * (member_ac[m] - best_ac[member_of[m]]))
-        for p in range(real):
-            score[p] = scale * best_ac[p] + math.log(acc[p])
+    score = word_scores(scale, ac, best_ac, member_of, member_ac, real)
     phi = np.empty(n + 1)
     for node in range(n):
         phi[node] = scale * viterbi[node] - nats * depth[node]

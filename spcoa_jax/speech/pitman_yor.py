@@ -46,10 +46,6 @@ class Restaurants:
         return ((sum(sizes) - self.d * len(sizes) + (self.theta + self.d * int(self.t_total[h])) * base)
                 / (self.theta + int(self.c_total[h])))
 
-    def backoff(self, h):
-        """Weight of the parent in p(· | h): (theta + d T_h) / (theta + C_h)."""
-        return (self.theta + self.d * self.t_total[h]) / (self.theta + self.c_total[h])
-
     def served(self):
         """Every served pair: contexts [M], dishes [M] and their own part of p(w | h),
         (c - d t) / (theta + C_h) [M]."""

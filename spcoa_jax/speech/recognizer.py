@@ -210,7 +210,8 @@ def align(rng: np.random.Generator, lat: Lattice, ch: Channel) -> Lattice:
     extra = (u[:, 2] < ch.p_extra) & (A > 1)  # one more copy: another than ``b``
     b2 = (b + 1 + rng.integers(0, max(A - 1, 1), arc.size)) % A
     arc, a, b = np.concatenate([arc, arc[extra]]), np.concatenate([a, a[extra]]), np.concatenate([b, b2[extra]])
-    moved = score[arc] + shift[dst[arc], b] + ch.offset * np.array([len(labels[k]) for k in arc])
+    syllables = np.array([len(l) for l in labels])  # a joined arc has both arcs' offsets
+    moved = score[arc] + shift[dst[arc], b] + ch.offset * syllables[arc]
     final = np.full(1 + (n - 1) * A, -np.inf, np.float32)
     fin = np.flatnonzero(np.isfinite(lat.final))
     for f in fin:

@@ -72,12 +72,10 @@ def sample_words(rng, model: WordModel, cand: Candidates, beta: float = 1.0, amw
         return []
     p1, lam_ctx, lam = _factors(model, cand)
     j, k, delta = _seen_pairs(model, cand)
-    empty = np.zeros(0)
-    member_of = np.zeros(0, np.int64) if cand.member_of is None else cand.member_of
+    members = (np.zeros(0, np.int64), np.zeros(0)) if cand.member_of is None else (cand.member_of, cand.member_ac)
     path = ffbs.draw(rng.random(n + 1), beta * amw, _NATS_PER_SYLLABLE, cand.start, cand.end,
-                     cand.inverse, cand.offsets, cand.ac, cand.best_ac, member_of,
-                     empty if cand.member_ac is None else cand.member_ac, cand.viterbi, cand.depth,
-                     p1, lam_ctx[-1], lam, j, k, delta)
+                     cand.inverse, cand.offsets, cand.ac, cand.best_ac, *members, cand.viterbi,
+                     cand.depth, p1, lam_ctx[-1], lam, j, k, delta)
     return path.tolist()
 
 

@@ -44,9 +44,8 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from spcoa_jax.speech.candidates import word_scores
+from spcoa_jax.speech.candidates import pack, word_scores
 from spcoa_jax.speech.npylm import WordModel
-from spcoa_jax.speech.syllables import S
 
 
 class _Lookup(NamedTuple):
@@ -69,8 +68,8 @@ class TypeMoves:
     def __init__(self, cands: Sequence, types: np.ndarray, max_word: int):
         self.cands, self.max_word = cands, max_word
         self.length = np.append((types >= 0).sum(1), 0)  # syllables of each type; EOS (W) has none
-        self._radix = (S + 2) ** np.arange(max_word)
-        self._codes = ((types + 1) * self._radix).sum(1)  # sorted: ``candidates`` made them by np.unique
+        self.types = types
+        self._codes = pack(types)  # sorted: ``candidates`` made the types by np.unique of them
         self._lookup: dict[int, _Lookup] = {}  # per utterance: ``_tables``
         self._scores: dict[int, tuple[float, np.ndarray]] = {}  # per utterance: scale, word_scores
         self._types_of: dict[int, set] = {}  # each utterance's word types, as of ``sites``
@@ -171,17 +170,13 @@ class TypeMoves:
         raise AssertionError("site index beyond the utterance's sites")
 
     def _spelling(self, w: int) -> np.ndarray:
-        code, out = int(self._codes[w]), []
-        while code:
-            code, s = divmod(code, S + 2)
-            out.append(s - 1)
-        return np.array(out, np.int64)
+        return self.types[w, :self.length[w]]
 
     def _id(self, syl: np.ndarray) -> int:
         """Type id of a syllable sequence, -1 when no lattice has it."""
         if syl.size == 0 or syl.size > self.max_word:
             return -1
-        code = int(((syl + 1) * self._radix[:syl.size]).sum())
+        code = int(pack(syl))
         k = int(np.searchsorted(self._codes, code))
         return k if k < self._codes.size and self._codes[k] == code else -1
 
