@@ -1,16 +1,29 @@
-"""Shared fixtures: where the datasets are, and how their absence is handled.
+"""Shared fixtures: where the datasets are, and how their absence is handled; the compilation
+cache of the test run.
 
 On a user's machine without the data, data tests skip with a reason that says how to get it;
 with ``SPCOA_REQUIRE_DATA=1`` (set by ``.ci/run``) the same absence is a failure.
+
+The tests keep their compiled programs in a persistent cache of their own,
+``.pytest_cache/jax`` in the repository (or ``$SPCOA_CACHE``; ``SPCOA_CACHE=off`` runs without),
+turned on here, before anything compiles, so that a second run loads what the first compiled.
+The pytest-xdist workers share it, and so do the ``spcoa`` commands the tests run, in process or
+not (they read ``SPCOA_CACHE``, set here).
 """
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
+from spcoa_jax.cache import CACHE_ENV, enable_compilation_cache
 from spcoa_jax.data import HOW_TO_GET, REQUIRE_ENV, data_root
+
+TEST_CACHE = Path(__file__).resolve().parent.parent / ".pytest_cache" / "jax"
+os.environ.setdefault(CACHE_ENV, str(TEST_CACHE))
+enable_compilation_cache()
 
 
 def _need(path):

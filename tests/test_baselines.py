@@ -12,8 +12,7 @@ import pytest
 
 from spcoa_jax.cli import main
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.experiments.baselines import (K_MAX, kmeans, kmeans_bic, kmeans_report,
-                                             plusplus)
+from spcoa_jax.experiments.baselines import K_MAX, kmeans, kmeans_bic, kmeans_report, plusplus
 from spcoa_jax.metrics import ari
 
 CENTRES = np.array([[0.0, 0.0], [8.0, 0.0], [0.0, 8.0], [8.0, 8.0]])

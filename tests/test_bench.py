@@ -22,9 +22,10 @@ def test_bench_gibbs(capsys):
 def test_bench_mcl(capsys):
     out = _bench(capsys, "mcl", "--particles", "64", "--steps", "3", "--repeats", "1")
     for key in ("beam_evals_per_s", "particle_steps_per_s", "particles", "beams", "steps",
-                "device"):
+                "device", "seconds", "run_s", "compile_s"):
         assert key in out
     assert out["particles"] == 64 and out["beam_evals_per_s"] > 0
+    assert out["run_s"] == out["seconds"] > 0 and out["compile_s"] >= 0
 
 
 def test_bench_segment_on_a_lattice_folder(capsys, step30_path):
@@ -34,6 +35,7 @@ def test_bench_segment_on_a_lattice_folder(capsys, step30_path):
     assert out["lattices"] == str(folder) and out["utterances"] == 30
     assert out["iterations"] == 2 and out["utterance_iterations_per_s"] > 0
     assert out["arcs_mean"] > out["nodes_mean"] > 10   # real lattices: ~95 nodes, ~205 arcs
+    assert out["run_s"] == out["seconds"] > 0 and out["compile_s"] > 0
 
 
 def test_bench_segment_refuses_a_corpus_size_with_a_folder(capsys, step30_path):

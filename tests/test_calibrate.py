@@ -15,13 +15,31 @@ import pytest
 from scipy import stats
 
 from spcoa_jax.cli import calibrate
-from spcoa_jax.localize.calibrate import (boundary_distance, fit_motion, fit_motion_segments,
-                                          fit_sensor, fit_short_sensor, increment_log_likelihood,
-                                          smooth_log_likelihood, table_log_likelihood)
+from spcoa_jax.localize.calibrate import (
+    boundary_distance,
+    fit_motion,
+    fit_motion_segments,
+    fit_sensor,
+    fit_short_sensor,
+    increment_log_likelihood,
+    smooth_log_likelihood,
+    table_log_likelihood,
+)
 from spcoa_jax.robot.motion import add_odometry_noise, compose, make_noise
-from spcoa_jax.robot.sensor import (beam_params, likelihood_field_params, make_sensor,
-                                       ray_caster, sample_beam_model, short_params)
-from spcoa_jax.world.scenario import DEFAULT_ODOMETRY_NOISE, DEFAULT_SCAN_NOISE, DEFAULT_SENSOR, make_trial
+from spcoa_jax.robot.sensor import (
+    beam_params,
+    likelihood_field_params,
+    make_sensor,
+    ray_caster,
+    sample_beam_model,
+    short_params,
+)
+from spcoa_jax.world.scenario import (
+    DEFAULT_ODOMETRY_NOISE,
+    DEFAULT_SCAN_NOISE,
+    DEFAULT_SENSOR,
+    make_trial,
+)
 
 INIT = make_noise(0.1, 0.1, 0.1, 0.1)
 WALD_999 = stats.chi2(4).ppf(0.999)

@@ -9,13 +9,19 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from enumeration import assert_chains_match, partition_posterior
-
 from spcoa_jax.concepts.fit import fit
 from spcoa_jax.concepts.gibbs import collapsed_concepts, sparse_words, words_bucket
+from spcoa_jax.concepts.hyper import (
+    ABSENT_LOG_W,
+    Hyper,
+    counts,
+    log_joint_collapsed,
+    niw_posterior,
+    sample_theta,
+)
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.concepts.hyper import (ABSENT_LOG_W, Hyper, counts, log_joint_collapsed,
-                                      niw_posterior, sample_theta)
+
+from enumeration import assert_chains_match, partition_posterior
 
 TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
              V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from spcoa_jax.concepts.hyper import Hyper, Theta
 from spcoa_jax.concepts import likelihood
+from spcoa_jax.concepts.hyper import Hyper, Theta
 from spcoa_jax.concepts.store import load_theta, save_theta
 from spcoa_jax.concepts.words import mi_word_weights
 from spcoa_jax.errors import SpcoaError

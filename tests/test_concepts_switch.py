@@ -11,15 +11,20 @@ import numpy as np
 import pytest
 from scipy.special import gammaln
 
-from enumeration import assert_chains_match, partition_posterior
 from spcoa_jax.concepts.diagnostics import split_rhat
 from spcoa_jax.concepts.fit import fit
 from spcoa_jax.concepts.hyper import Hyper, counts, factor_terms, log_joint_collapsed
-from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, log_dirichlet_multinomial_grid,
-                                           log_joint_marginal)
+from spcoa_jax.concepts.hyperprior import (
+    FIXED,
+    HyperPrior,
+    log_dirichlet_multinomial_grid,
+    log_joint_marginal,
+)
 from spcoa_jax.concepts.likelihood import log_likelihood, token_log_W
 from spcoa_jax.concepts.switch import log_switch_evidence
 from spcoa_jax.errors import SpcoaError
+
+from enumeration import assert_chains_match, partition_posterior
 
 TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
              V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0, beta_bg=0.7, lambda_a=1.5, lambda_b=1.0)
@@ -159,18 +164,146 @@ def test_switch_needs_whole_counts_and_the_collapsed_sampler():
 
 
 def test_switch_starts():
-    from spcoa_jax.concepts.fit import coin_starts
-    from spcoa_jax.concepts.gibbs import Chain, init_state, sparse_words
+    from spcoa_jax.concepts.fit import chain_starts
+    from spcoa_jax.concepts.gibbs import BACKGROUND, COIN, RARE, Chain, init_state, sparse_words
     from spcoa_jax.concepts.switch import init_switches
     words, chain = sparse_words(O, 3), Chain("collapsed", 3, repeat=4)
     key = jax.random.key(4)
-    background = init_state(key, X, O, TINY, None, chain, words, coin=False)
-    coin = init_state(key, X, O, TINY, None, chain, words, coin=True)
+    background = init_state(key, X, O, TINY, None, chain, words, start=BACKGROUND)
+    coin = init_state(key, X, O, TINY, None, chain, words, start=COIN)
     assert np.all(np.asarray(background.s) == 0)
     np.testing.assert_array_equal(coin.s, init_switches(jax.random.split(key)[1], words.count, 4))
     np.testing.assert_array_equal(coin.C, background.C)          # only the switches differ
-    assert np.asarray(coin_starts(5, "mixed")).tolist() == [False, True, False, True, False]
-    assert not np.any(coin_starts(3, "background")) and np.all(coin_starts(3, "coin"))
+    assert np.asarray(chain_starts(5, "mixed")).tolist() == [0, 1, 0, 1, 0]
+    assert np.all(chain_starts(3, "background") == BACKGROUND)
+    assert np.all(chain_starts(3, "coin") == COIN)
+    assert np.asarray(chain_starts(4, "rare")).tolist() == [RARE, COIN, RARE, COIN]
     with pytest.raises(SpcoaError, match="switch start"):
         fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="switch",
             sampler="collapsed", switch_start="heads")
+
+
+def test_rarest_word_start_puts_each_utterance_with_its_rarest_word():
+    from spcoa_jax.concepts.gibbs import sparse_words
+    from spcoa_jax.concepts.switch import rarest_word_start
+    # word 0 in 3 utterances (a phrase word), words 1 and 2 in 2 each (names)
+    O4 = jnp.array([[1.0, 1, 0], [1, 1, 0], [1, 0, 1], [0, 0, 2]])
+    words = sparse_words(O4, 3)
+    C, s = rarest_word_start(words.index, words.count, 3, L=5)
+    assert np.asarray(C).tolist() == [0, 0, 1, 1]               # by name; distinct names apart
+    concept = np.zeros((4, 3))
+    np.put_along_axis(concept, np.asarray(words.index), np.asarray(s), 1)
+    np.testing.assert_array_equal(concept, [[0, 1, 0], [0, 1, 0], [0, 0, 1], [0, 0, 2]])
+
+
+# --- the template model: the background a mixture of G sentence templates ------------------
+
+TEMPLATES = 2
+TPRIOR = HyperPrior(beta0=None, V0=(0.1, 0.5, 2.0), beta_bg=(0.2, 1.0, 3.0))
+
+
+def _template_grid():
+    """[C, i, g] log p(x, O, C, i, g) with the switches, Θ, ψ, ρ, λ and the grids summed out."""
+    states = jnp.array(list(itertools.product(range(2), repeat=X.shape[0])))
+    tables = _switch_tables()
+    mask = jnp.ones(O.shape[1], bool)
+
+    def lj(C, i, g):
+        def one(s):
+            return (log_joint_marginal(X, s, C, i, TINY, TPRIOR, None, 8)
+                    + log_switch_evidence(O, s, TINY._replace(G=TEMPLATES), mask, g, TEMPLATES,
+                                          TPRIOR.beta_bg, 8))
+        return jax.nn.logsumexp(jax.vmap(one)(tables))
+
+    grid = jax.jit(jax.vmap(jax.vmap(jax.vmap(lj, (None, None, 0)), (None, 0, None)),
+                            (0, None, None)))(states, states, states)
+    return np.asarray(grid, np.float64), states
+
+
+@pytest.fixture(scope="module")
+def template_fit():
+    """The template model (G = 2) with hyper-priors on V0 and β_bg, from both starts."""
+    return fit(jax.random.key(12), X, O, TINY._replace(G=TEMPLATES), chains=CHAINS,
+               iterations=SWEEPS, words="templates", sampler="collapsed", prior=TPRIOR,
+               switch_start="rare")
+
+
+@pytest.mark.slow
+def test_template_chains_match_enumerated_posterior(template_fit):
+    # the chi-square of (C, i, g), each partition up to its labels, against the enumeration
+    from enumeration import canonical
+    grid, states = _template_grid()
+    p = np.exp(grid - np.logaddexp.reduce(grid, axis=None))
+    exact = {}
+    for a, C in enumerate(np.asarray(states)):
+        for b, i in enumerate(np.asarray(states)):
+            for c, g in enumerate(np.asarray(states)):
+                key = (canonical(C), canonical(i), canonical(g))
+                exact[key] = exact.get(key, 0.0) + p[a, b, c]
+    from scipy import stats
+    seen = {}
+    for C, i, g in zip(np.asarray(template_fit.state.C), np.asarray(template_fit.state.i),
+                       np.asarray(template_fit.state.template)):
+        key = (canonical(C), canonical(i), canonical(g))
+        seen[key] = seen.get(key, 0) + 1
+    keys = sorted(exact, key=exact.get, reverse=True)
+    expected = np.array([exact[k] for k in keys]) * CHAINS
+    observed = np.array([seen.get(k, 0) for k in keys], float)
+    assert observed.sum() == CHAINS and set(seen) <= set(exact)
+    big = expected >= 5
+    obs = np.append(observed[big], observed[~big].sum())
+    exp = np.append(expected[big], expected[~big].sum())
+    assert big.sum() >= 20                  # the test has power over many cells
+    assert stats.chisquare(obs, exp).pvalue > 1e-3
+
+
+def test_template_evidence_is_the_product_of_sequential_predictives():
+    # p(background words, switches, g) utterance by utterance: the templates' urn (η/G), then
+    # each background token from its template's Pólya urn
+    s = np.array([[1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 1]], np.float64)
+    g = np.array([0, 1, 1, 0])
+    Onp = np.asarray(O, np.float64)
+    V, h = Onp.shape[1], TINY._replace(G=TEMPLATES, eta=0.7)
+    one = float(log_switch_evidence(O, jnp.asarray(s, jnp.float32), h, jnp.ones(V, bool)))
+    # one template: the switch model's evidence; the same utterances split over two templates
+    # change its background urns and add the templates' own urn
+    log_p, u = 0.0, np.zeros(TEMPLATES)
+    for t in range(4):
+        log_p += np.log((u[g[t]] + h.eta / TEMPLATES) / (u.sum() + h.eta))
+        u[g[t]] += 1
+    m = np.zeros((TEMPLATES, V))
+    for t in range(4):
+        for v in range(V):
+            for _ in range(int(Onp[t, v] - s[t, v])):
+                log_p += np.log((m[g[t], v] + h.beta_bg) / (m[g[t]].sum() + V * h.beta_bg))
+                m[g[t], v] += 1
+    # the switch model's terms other than its single background urn
+    m1 = np.zeros(V)
+    single = 0.0
+    for t in range(4):
+        for v in range(V):
+            for _ in range(int(Onp[t, v] - s[t, v])):
+                single += np.log((m1[v] + h.beta_bg) / (m1.sum() + V * h.beta_bg))
+                m1[v] += 1
+    got = log_switch_evidence(O, jnp.asarray(s, jnp.float32), h, jnp.ones(V, bool),
+                              jnp.asarray(g), TEMPLATES)
+    np.testing.assert_allclose(float(got), one - single + log_p, rtol=1e-5)
+
+
+def test_template_background_is_the_mixture_of_its_templates(template_fit):
+    theta = jax.tree.map(lambda a: a[0], template_fit.state.theta)
+    np.testing.assert_allclose(np.exp(np.asarray(theta.log_W0)).sum(), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(np.exp(np.asarray(token_log_W(theta))).sum(-1), 1.0, rtol=1e-5)
+    assert template_fit.state.template.shape == (CHAINS, X.shape[0])
+
+
+def test_shared_top_words_tells_templates_from_names():
+    from spcoa_jax.experiments.learning import learning_warnings, shared_top_words
+    C = jnp.array([0, 0, 1, 2, 3])
+    names = jnp.log(jnp.eye(5)[:4] * 0.9 + 0.02)        # concept l's top word is word l
+    templates = names.at[:, 4].set(0.0)                  # word 4 on top of every concept
+    assert shared_top_words(names, C, 5) == 0.0
+    assert shared_top_words(templates, C, 5) == 1.0
+    scores = {"shared_top_words": [1.0], "selection_gap": [0.5], "log_joint_spread": [3.0]}
+    assert len(learning_warnings(scores)) == 2
+    assert learning_warnings({**scores, "shared_top_words": [0.0], "selection_gap": [9.0]}) == []

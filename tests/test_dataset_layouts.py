@@ -8,8 +8,12 @@ import pytest
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.robot.grid import free_mask, world_to_cell
-from spcoa_jax.world.spcodataset import (load_spcodataset, load_teaching, load_teaching_files,
-                                         position_report)
+from spcoa_jax.world.spcodataset import (
+    load_spcodataset,
+    load_teaching,
+    load_teaching_files,
+    position_report,
+)
 
 
 def _write(folder, name, text, encoding="utf-8"):

@@ -4,8 +4,12 @@ stuck chains; co-clustering agreement invariant to concept labels; the selection
 import numpy as np
 import pytest
 
-from spcoa_jax.concepts.diagnostics import (coclustering, coclustering_agreement,
-                                            selection_gap, split_rhat)
+from spcoa_jax.concepts.diagnostics import (
+    coclustering,
+    coclustering_agreement,
+    selection_gap,
+    split_rhat,
+)
 from spcoa_jax.errors import SpcoaError
 
 

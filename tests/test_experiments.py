@@ -13,8 +13,14 @@ import pytest
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments import config as cfg
 from spcoa_jax.experiments.hearing import UNKNOWN_LOG_P, parse_words
-from spcoa_jax.experiments.results import (Progress, append_line, conditions, read_results,
-                                           summarize, summary_markdown)
+from spcoa_jax.experiments.results import (
+    Progress,
+    append_line,
+    conditions,
+    read_results,
+    summarize,
+    summary_markdown,
+)
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

@@ -51,8 +51,9 @@ pytestmark = pytest.mark.slow
 
 def _env(tmp, devices: int = 1) -> dict:
     env = dict(os.environ)
-    env["JAX_COMPILATION_CACHE_DIR"] = str(tmp / "jax_cache")
-    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    # a cache of this file's own (spcoa turns it on, for every program): the kill below must come
+    # while the run still has work left, which the test run's warm cache could take away
+    env["SPCOA_CACHE"] = str(tmp / "jax_cache")
     env["JAX_PLATFORMS"] = "cpu"
     flags = env.get("XLA_FLAGS", "")
     env["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={devices}".strip()

@@ -10,7 +10,13 @@ from scipy import ndimage, stats
 
 from kernels.distance import edt, squared_edt
 from spcoa_jax.robot.grid import (
-    distance_field, free_cells, free_mask, make_grid, sample_free_poses, world_to_cell)
+    distance_field,
+    free_cells,
+    free_mask,
+    make_grid,
+    sample_free_poses,
+    world_to_cell,
+)
 
 
 def brute_squared_edt(mask):

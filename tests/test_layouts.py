@@ -10,7 +10,15 @@ import pytest
 
 from spcoa_jax.robot.grid import distance_field, free_mask, world_to_cell
 from spcoa_jax.world.layouts import (
-    KANA, PHRASES, TEST_PHRASE, floor, held_out_sentence, room, teaching_sentences, trajectory)
+    KANA,
+    PHRASES,
+    TEST_PHRASE,
+    floor,
+    held_out_sentence,
+    room,
+    teaching_sentences,
+    trajectory,
+)
 
 
 @pytest.fixture(scope="module")

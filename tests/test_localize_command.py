@@ -6,13 +6,12 @@ import numpy as np
 import pytest
 
 from spcoa_jax.localize.concept_mcl import known_word_counts, speech_evidence, utterances
-from spcoa_jax.localize.problem import (Problem, arrays_only, length_groups, pad, padded_steps,
-                                        stack)
-from spcoa_jax.localize.run import localize_rows, summarize
-from spcoa_jax.robot.sensor import beam_skip, likelihood_field, likelihood_field_params, make_sensor
-from spcoa_jax.robot.motion import make_noise
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
+from spcoa_jax.localize.problem import Problem, arrays_only, length_groups, pad, padded_steps, stack
+from spcoa_jax.localize.run import localize_rows, summarize
 from spcoa_jax.robot.grid import make_grid
+from spcoa_jax.robot.motion import make_noise
+from spcoa_jax.robot.sensor import beam_skip, likelihood_field, likelihood_field_params, make_sensor
 from spcoa_jax.world.stream import Stream
 
 

@@ -7,12 +7,20 @@ import pytest
 from jax.tree_util import Partial
 
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_uniform
-from spcoa_jax.robot.motion import make_noise
-from spcoa_jax.robot.sensor import (DistanceFilter, ShortReadings, beam_params, likelihood_field,
-                                       likelihood_field_params, make_sensor, range_lookup, ray_caster,
-                                       short_params)
 from spcoa_jax.metrics import ear, localization_error
 from spcoa_jax.robot.grid import make_grid
+from spcoa_jax.robot.motion import make_noise
+from spcoa_jax.robot.sensor import (
+    DistanceFilter,
+    ShortReadings,
+    beam_params,
+    likelihood_field,
+    likelihood_field_params,
+    make_sensor,
+    range_lookup,
+    ray_caster,
+    short_params,
+)
 from spcoa_jax.world.simulate import simulate_stream
 
 NOISE = make_noise(0.02, 0.005, 0.02, 0.005)
@@ -270,8 +278,12 @@ def test_concept_proposal_revives_a_captured_cloud_only_where_the_belief_allows_
     default, :func:`~spcoa_jax.localize.concept_mcl.proposal_params`) is a belief under which
     the named place is possible, and the proposal then brings the captured trials back. Where
     the cloud was not captured, the proposal keeps it on the truth."""
-    from spcoa_jax.localize.concept_mcl import (concept_log_likelihood, concept_proposal,
-                                                proposal_params, speech_evidence)
+    from spcoa_jax.localize.concept_mcl import (
+        concept_log_likelihood,
+        concept_proposal,
+        proposal_params,
+        speech_evidence,
+    )
 
     theta, spoken = _named_places(stream, [5, 25])
     silent = spoken._replace(heard=jnp.zeros_like(spoken.heard))  # plain MCL, one compiled scan
@@ -395,8 +407,13 @@ def test_a_shared_gate_gives_each_run_its_own_speech_terms(stream):
     """Runs vmapped with schedules of their own: with the union as the shared ``gate`` the
     hooks stay a branch, and each run still gets its own term (the name where it hears one,
     nothing where it does not), as the batched ``heard`` alone gives it."""
-    from spcoa_jax.localize.concept_mcl import (ConceptProposal, Utterances, concept_log_likelihood,
-                                                concept_proposal, speech_evidence)
+    from spcoa_jax.localize.concept_mcl import (
+        ConceptProposal,
+        Utterances,
+        concept_log_likelihood,
+        concept_proposal,
+        speech_evidence,
+    )
 
     theta, _ = _named_places(stream, [10, 40])
     s = jnp.linspace(0.0, 1.0, 6)[:, None]  # from the first place to the second

@@ -11,9 +11,16 @@ import pytest
 from scipy import stats
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.robot.motion import (MIN_VARIANCE, add_odometry_noise, compose, make_noise,
-                                       motion_log_density, odometry_increments, sample_motion,
-                                       wrap_angle)
+from spcoa_jax.robot.motion import (
+    MIN_VARIANCE,
+    add_odometry_noise,
+    compose,
+    make_noise,
+    motion_log_density,
+    odometry_increments,
+    sample_motion,
+    wrap_angle,
+)
 
 
 def _wrap(a):

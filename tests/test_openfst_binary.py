@@ -12,8 +12,13 @@ import pytest
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.lattice_folder import read_lattice_folder
 from spcoa_jax.speech.openfst import read_openfst, read_symbols, write_openfst, write_symbols
-from spcoa_jax.speech.openfst_binary import (FST_MAGIC, SYMBOLS_MAGIC, read_fst_binary,
-                                             read_fst_file, write_fst_binary)
+from spcoa_jax.speech.openfst_binary import (
+    FST_MAGIC,
+    SYMBOLS_MAGIC,
+    read_fst_binary,
+    read_fst_file,
+    write_fst_binary,
+)
 from spcoa_jax.speech.syllables import kana_to_syllables
 from spcoa_jax.speech.textio import read_lines
 

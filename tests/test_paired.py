@@ -8,8 +8,13 @@ import random
 import numpy as np
 import pytest
 
-from spcoa_jax.experiments.paired import (PAIRED, bootstrap_interval, comparisons,
-                                          paired_difference, paired_table)
+from spcoa_jax.experiments.paired import (
+    PAIRED,
+    bootstrap_interval,
+    comparisons,
+    paired_difference,
+    paired_table,
+)
 from spcoa_jax.experiments.results import BASELINE, summarize, summary_markdown
 
 ORDER = ["lattice/spcoa", "lattice/dpm", "bos/spcoa", "bos/dpm", BASELINE]

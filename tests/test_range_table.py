@@ -6,8 +6,8 @@ import pytest
 
 from kernels.range_table import range_table
 from kernels.raycast import cast_rays
-from spcoa_jax.robot.sensor import ray_caster
 from spcoa_jax.robot.grid import free_mask, make_grid
+from spcoa_jax.robot.sensor import ray_caster
 
 RES, HEADINGS, MAX_RANGE = 0.05, 72, 3.0
 

@@ -8,8 +8,13 @@ import pytest
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.robot.grid import make_grid, world_to_cell
-from spcoa_jax.world.ros_map import (load_ros_map, parse_map_yaml, read_pgm, read_ros_map,
-                                     write_ros_map)
+from spcoa_jax.world.ros_map import (
+    load_ros_map,
+    parse_map_yaml,
+    read_pgm,
+    read_ros_map,
+    write_ros_map,
+)
 
 
 def write_map(folder, pixels, yaml_extra="", maxval=255, ascii_pgm=False, name="m"):

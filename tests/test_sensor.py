@@ -6,11 +6,25 @@ import numpy as np
 import pytest
 from scipy import integrate, ndimage, stats
 
-from spcoa_jax.robot.sensor import (
-    BeamModel, DistanceFilter, ShortReadings, Tempered, beam_log_density, beam_params, likelihood_field,
-    likelihood_field_params, make_sensor, range_lookup, ray_caster, sample_beam_model,
-    scan_log_likelihood, short_log_density, short_params, short_posterior)
 from spcoa_jax.robot.grid import distance_field, make_grid
+from spcoa_jax.robot.sensor import (
+    BeamModel,
+    DistanceFilter,
+    ShortReadings,
+    Tempered,
+    beam_log_density,
+    beam_params,
+    likelihood_field,
+    likelihood_field_params,
+    make_sensor,
+    range_lookup,
+    ray_caster,
+    sample_beam_model,
+    scan_log_likelihood,
+    short_log_density,
+    short_params,
+    short_posterior,
+)
 
 RES = 0.05
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from spcoa_jax.speech import segment
 from spcoa_jax.cli import segment as command
+from spcoa_jax.speech import segment
 from spcoa_jax.speech.lattice import Arc, chain, from_arcs
 from spcoa_jax.speech.npylm import WordModel
 from spcoa_jax.speech.openfst import write_openfst, write_symbols

@@ -4,10 +4,17 @@ import numpy as np
 import pytest
 
 from kernels.edit_distance import levenshtein_batch
-from spcoa_jax.speech.par import name_par, par_batch
-from spcoa_jax.speech.syllables import (KANA, PHONEMES, S, kana_to_syllables, romaji_to_syllables,
-                                        syllables_to_kana, syllables_to_romaji)
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech.par import name_par, par_batch
+from spcoa_jax.speech.syllables import (
+    KANA,
+    PHONEMES,
+    S,
+    kana_to_syllables,
+    romaji_to_syllables,
+    syllables_to_kana,
+    syllables_to_romaji,
+)
 
 
 def test_inventory_is_the_julius_dictionary(julius_path):

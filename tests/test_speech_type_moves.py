@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from spcoa_jax.speech.candidates import candidates, word_scores
 from spcoa_jax.speech.lattice import Arc, chain, from_arcs
 from spcoa_jax.speech.npylm import EOS_BASE, WordModel
-from spcoa_jax.speech.candidates import candidates, word_scores
 from spcoa_jax.speech.segment import sample_words
 from spcoa_jax.speech.syllables import kana_to_syllables
 from spcoa_jax.speech.type_moves import TypeMoves

@@ -10,12 +10,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from enumeration import assert_chains_match, partition_posterior
 from spcoa_jax.concepts.fit import fit
 from spcoa_jax.concepts.gibbs import sparse_words
 from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
 from spcoa_jax.concepts.split_merge import log_concept_joint, split_merge
 from spcoa_jax.errors import SpcoaError
+
+from enumeration import assert_chains_match, partition_posterior
 
 TINY = Hyper(L=3, K=2, alpha=1.0, gamma=1.0, beta0=0.5, m0=(0.0, 0.0), kappa0=1.0,
              V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0)

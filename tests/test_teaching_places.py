@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 from spcoa_jax.concepts.hyper import Theta
-from spcoa_jax.experiments.teaching import (Teaching, ari_against, coincident_places,
-                                            label_names, place_name_par)
+from spcoa_jax.experiments.teaching import (
+    Teaching,
+    ari_against,
+    coincident_places,
+    label_names,
+    place_name_par,
+)
 from spcoa_jax.speech.syllables import romaji_to_syllables
 
 

@@ -4,6 +4,9 @@ Each command module exposes ``add_arguments(parser)`` and ``main(args) -> int``.
 of the command being run is imported (the others get a bare sub-parser with their help line),
 so ``spcoa --help`` imports neither jax nor matplotlib, and one command's import cost never
 lands on another.
+
+Before a command runs, JAX's persistent compilation cache is turned on
+(:mod:`spcoa_jax.cache`); ``spcoa --no-cache COMMAND`` or ``SPCOA_CACHE=off`` leaves it off.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import argparse
 import importlib
 import sys
 
+from spcoa_jax.cache import CACHE_ENV, enable_compilation_cache
 from spcoa_jax.errors import SpcoaError
 
 COMMANDS = {
@@ -29,6 +33,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser of every command; ``command``'s sub-parser gets its full arguments (the
     others only their help line)."""
     parser = argparse.ArgumentParser(prog="spcoa", description=__doc__.splitlines()[0])
+    parser.add_argument("--no-cache", action="store_true",
+                        help="compile every program afresh: no persistent compilation cache "
+                             f"(also: {CACHE_ENV}=off; its folder: ${CACHE_ENV}, default "
+                             "~/.cache/spcoa-jax/jax)")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -43,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command).parse_args(argv)
+    if not args.no_cache:
+        enable_compilation_cache()
     try:
         return int(args._main(args) or 0)
     except SpcoaError as err:

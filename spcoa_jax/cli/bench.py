@@ -2,7 +2,9 @@
 
 A benchmark is a library function whose keyword arguments are its options here and which
 returns a dict; timings exclude compilation (every benchmark runs its jitted function once
-before the clock starts).
+before the clock starts). ``compile_s`` is the cost of that first call (compiling, or loading
+from the persistent compilation cache: ``spcoa --no-cache bench ...`` times a cold compile;
+each benchmark says how it is measured), ``run_s`` the timed run.
 """
 
 from __future__ import annotations

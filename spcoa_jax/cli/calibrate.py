@@ -6,8 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from spcoa_jax.localize.calibrate import (calibrate, dataset_calibration_data,
-                                          world_calibration_data)
+from spcoa_jax.localize.calibrate import calibrate, dataset_calibration_data, world_calibration_data
 from spcoa_jax.world.spcodataset import UNITS, load_spcodataset, position_report
 
 

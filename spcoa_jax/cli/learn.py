@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import numpy as np
 
@@ -15,7 +16,13 @@ from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.experiments.baselines import BASELINES, kmeans_report
 from spcoa_jax.experiments.config import MODELS
-from spcoa_jax.experiments.learning import DIAGNOSTICS, learn_seeds, model_spec, top_words
+from spcoa_jax.experiments.learning import (
+    DIAGNOSTICS,
+    learn_seeds,
+    learning_warnings,
+    model_spec,
+    top_words,
+)
 from spcoa_jax.experiments.results import mean_std
 from spcoa_jax.experiments.teaching import dataset_teaching, world_teaching
 from spcoa_jax.speech.corpus import TRANSCRIPTS
@@ -50,16 +57,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sampler", default="collapsed", choices=SAMPLERS,
                         help="C_t collapsed over W, φ, π, or blocked given them (the paper)")
     parser.add_argument("--word-model", "--word-selection", dest="word_selection",
-                        default="switch", choices=WORD_MODES,
-                        help="'switch': each token a concept or a background word; 'mi': words "
+                        default="templates", choices=WORD_MODES,
+                        help="'templates': each token a concept word or a word of the "
+                             "utterance's sentence template; 'switch': one background for all; "
+                             "'mi': words "
                              "weighted by mutual information with place; 'all': the paper's")
     parser.add_argument("--hyper-prior", action=argparse.BooleanOptionalAction, default=True,
                         help="draw β0 and V0 from their hyper-priors (default on)")
     parser.add_argument("--split-merge", type=int, default=0, metavar="N",
                         help="split-merge proposals of whole concepts a sweep (collapsed sampler)")
-    parser.add_argument("--switch-start", default="coin", choices=SWITCH_STARTS,
-                        help="the switch model's start: each token a fair coin, every token a "
-                             "background word, or half the chains each")
+    parser.add_argument("--switch-start", default="rare", choices=SWITCH_STARTS,
+                        help="the switch models' start: each token a fair coin, every token a "
+                             "background word, half the chains each (mixed), or half from the "
+                             "coin and half from the rarest words (rare)")
     parser.add_argument("--top", type=int, default=3, help="top words reported per concept")
     parser.add_argument("--out", help="folder for the first seed's selected Θ")
     parser.add_argument("--baseline", choices=BASELINES,
@@ -102,6 +112,7 @@ def main(args: argparse.Namespace) -> int:
               "concepts_used": mean_std(scores["concepts_used"]),
               **{k: mean_std(scores[k]) for k in DIAGNOSTICS},
               "top_words": top_words(first, hyper.L, args.top),
+              "warnings": learning_warnings(scores),
               "per_seed": {k: scores[k] for k in ("ARI_C", "ARI_i", "concepts_used")
                            if scores[k]}}
     if scores["PAR_name"]:
@@ -113,5 +124,7 @@ def main(args: argparse.Namespace) -> int:
                    {"word_weights": np.asarray(first.fit.word_weights).tolist(),
                     "model": args.model, "words": args.words})
         result["out"] = str(args.out)
+    for warning in result["warnings"]:
+        print(f"spcoa learn: warning: {warning}", file=sys.stderr)
     print(json.dumps(result, ensure_ascii=False))
     return 0

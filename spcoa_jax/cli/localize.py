@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+
 import jax
 import jax.numpy as jnp
 

@@ -7,10 +7,10 @@ import time
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.fit import _fit_chains, chain_keys
+from spcoa_jax.concepts.fit import SWITCH_MODES, _fit_chains, chain_keys
 from spcoa_jax.concepts.gibbs import X_SD
 from spcoa_jax.concepts.hyper import Hyper
-from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
+from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, FIXED, HyperPrior
 from spcoa_jax.errors import SpcoaError
 
 
@@ -38,9 +38,13 @@ def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, 
     draws of β0 and V0 (:mod:`~spcoa_jax.concepts.hyperprior`), ``trace`` each sweep's log
     joint and number of concepts (what ``spcoa learn`` records for R̂)."""
     if words == "mi":
-        raise SpcoaError("the benchmark runs one fit: words 'all' or 'switch'", key="words")
-    if words == "switch" and sampler != "collapsed":
-        raise SpcoaError("words 'switch' needs sampler 'collapsed'", key="sampler")
+        raise SpcoaError("the benchmark runs one fit: words 'all', 'switch' or 'templates'",
+                         key="words")
+    if words in SWITCH_MODES and sampler != "collapsed":
+        raise SpcoaError(f"words {words!r} needs sampler 'collapsed'", key="sampler")
+    prior = HyperPrior() if hyper_prior else FIXED
+    if hyper_prior and words == "templates":   # as the commands' default model draws it
+        prior = prior._replace(beta_bg=BETA_BG_GRID)
     hyper = Hyper(L=L, K=K)
     x, O = synthetic(jax.random.key(0), N, V)
     keys = chain_keys(jax.random.key(1), chains)
@@ -48,8 +52,8 @@ def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, 
     def run_once():
         jax.block_until_ready(_fit_chains(keys, x, O, None, hyper, iterations, 0,
                                           resample_x, X_SD, sampler,
-                                          HyperPrior() if hyper_prior else FIXED,
-                                          words == "switch", trace))
+                                          prior, words in SWITCH_MODES, trace,
+                                          templates=hyper.G if words == "templates" else 1))
 
     t0 = time.perf_counter()
     run_once()
@@ -60,7 +64,8 @@ def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, 
         run_once()
         best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
     return {"chain_iterations_per_s": chains * iterations / best,
-            "seconds": best, "cpu_seconds": cpu, "compile_and_first_run_s": compile_s,
+            "seconds": best, "run_s": best, "compile_s": max(compile_s - best, 0.0),
+            "cpu_seconds": cpu, "compile_and_first_run_s": compile_s,
             "resample_x": resample_x, "sampler": sampler, "words": words,
             "hyper_prior": hyper_prior, "trace": trace, "chains": chains,
             "iterations": iterations, "N": N, "L": L, "K": K, "V": V}

@@ -8,9 +8,22 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.gibbs import (SAMPLERS, SWITCH_STARTS, X_SD, Chain, GibbsState, Trace,
-                                      concepts_holding, log_joint_state, run_chain, sparse_words,
-                                      words_bucket)
+from spcoa_jax.concepts.gibbs import (
+    BACKGROUND,
+    COIN,
+    RARE,
+    SAMPLERS,
+    SWITCH_STARTS,
+    X_SD,
+    Chain,
+    GibbsState,
+    Trace,
+    concepts_holding,
+    log_joint_state,
+    run_chain,
+    sparse_words,
+    words_bucket,
+)
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
 from spcoa_jax.concepts.likelihood import log_likelihood
@@ -20,7 +33,9 @@ from spcoa_jax.errors import SpcoaError
 from spcoa_jax.rows import run_rows
 
 SELECTIONS = ("joint", "likelihood", "mi")
-WORD_MODES = ("all", "mi", "switch")
+WORD_MODES = ("all", "mi", "switch", "templates")
+SWITCH_MODES = ("switch", "templates")
+"""The word models with a switch per token (:mod:`~spcoa_jax.concepts.switch`)."""
 
 
 class FitResult(NamedTuple):
@@ -63,11 +78,11 @@ def vocabulary_bucket(V: int) -> int:
     return max(256, 1 << max(V - 1, 0).bit_length())
 
 
-def _chain(key, coin, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
+def _chain(key, start, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal: int,
            resample_x: bool, x_sd: float, chain: Chain):
     """One chain's final state, its three selection scores, and its trace (or None)."""
     s, trace = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, chain,
-                         coin)
+                         start)
     words = sparse_words(O, chain.words_per_utterance) if chain.repeat else None
     lj = log_joint_state(s, O, hyper, word_mask, chain, words)
     if resample_x:
@@ -79,21 +94,24 @@ def _chain(key, coin, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal:
 def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: int,
                 resample_x: bool, x_sd: float, sampler: str, prior: HyperPrior = FIXED,
                 switch: bool = False, trace: bool = False, split_merge: int = 0,
-                switch_start: str = "coin"):
+                switch_start: str = "coin", templates: int = 1):
     """:func:`_chain` for every key, spread over the devices."""
     chain = Chain(sampler, words_bucket(O) if sampler == "collapsed" else 0, prior,
                   max_repeat(O) if switch else 0,
-                  count_bucket(O) if prior != FIXED else 0, trace, split_merge)
-    return run_rows(_chain, keys, coin_starts(keys.shape[0], switch_start),
+                  count_bucket(O) if prior != FIXED else 0, trace, split_merge, templates)
+    return run_rows(_chain, keys, chain_starts(keys.shape[0], switch_start),
                     chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
                     hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
                     x_sd=x_sd, chain=chain)
 
 
-def coin_starts(chains: int, switch_start: str):
-    """[chains] which chains start their switches from the coin (the rest from the background)."""
-    c = jnp.arange(chains)
-    return {"mixed": c % 2 == 1, "background": c < 0, "coin": c >= 0}[switch_start]
+def chain_starts(chains: int, switch_start: str):
+    """[chains] each chain's start (gibbs.BACKGROUND, COIN or RARE): ``"mixed"`` the odd chains
+    from the coin, the even ones from the background; ``"rare"`` the odd ones from the coin and
+    the even ones from the rarest words (:func:`~spcoa_jax.concepts.switch.rarest_word_start`)."""
+    odd = jnp.arange(chains) % 2 == 1
+    return {"mixed": jnp.where(odd, COIN, BACKGROUND), "background": jnp.full(chains, BACKGROUND),
+            "coin": jnp.full(chains, COIN), "rare": jnp.where(odd, COIN, RARE)}[switch_start]
 
 
 def count_bucket(O) -> int:
@@ -121,7 +139,8 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     ``"blocked"`` (eq. 13 as in the paper); see :mod:`~spcoa_jax.concepts.gibbs`.
 
     ``words="switch"`` is the background-switch word model (:mod:`~spcoa_jax.concepts.switch`;
-    collapsed sampler, whole counts). ``prior`` puts hyper-priors on β0, V0, α, γ
+    collapsed sampler, whole counts), ``words="templates"`` the same with its background a
+    mixture of ``hyper.G`` sentence templates. ``prior`` puts hyper-priors on β0, V0, α, γ
     (:mod:`~spcoa_jax.concepts.hyperprior`; the default, ``FIXED``, keeps ``hyper``'s values),
     and the chains are then scored with them averaged over their grids. ``trace`` records each
     chain's log joint and number of concepts after every sweep (``FitResult.trace``).
@@ -184,8 +203,9 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
         weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
     state, lj, ll, mi, traced = _fit_chains(chain_keys(key, chains), x, O * weights,
                                             in_vocabulary, hyper, iterations, anneal, resample_x,
-                                            x_sd, sampler, prior, words == "switch", trace,
-                                            split_merge, switch_start)
+                                            x_sd, sampler, prior, words in SWITCH_MODES, trace,
+                                            split_merge, switch_start,
+                                            hyper.G if words == "templates" else 1)
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
     theta = state.theta
     theta = theta._replace(log_W=theta.log_W[..., :V],
@@ -196,10 +216,10 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
 
 def _check_word_model(O, words: str, sampler: str, prior: HyperPrior) -> None:
     whole = bool(jnp.all(O == jnp.round(O)))
-    if words == "switch" and sampler != "collapsed":
-        raise SpcoaError("the switch word model needs sampler 'collapsed' (its switches are "
+    if words in SWITCH_MODES and sampler != "collapsed":
+        raise SpcoaError(f"the {words!r} word model needs sampler 'collapsed' (its switches are "
                          f"drawn with W integrated out), got {sampler!r}", key="sampler")
-    if words == "switch" and not whole:
+    if words in SWITCH_MODES and not whole:
         raise SpcoaError("the switch word model counts whole tokens: expected integer word "
                          "counts in O", key="words")
     if prior.beta0 is not None and (words == "mi" or not whole):

@@ -28,18 +28,34 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from kernels.samplers import (categorical, gaussian_information, tiny_matmul, tiny_matvec,
-                              uniforms)
+from kernels.samplers import categorical, gaussian_information, tiny_matmul, tiny_matvec, uniforms
 from kernels.special import lgamma_positive
 from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta, counts, sample_theta
-from spcoa_jax.concepts.hyperprior import (FIXED, HyperPrior, HyperValues, hyper_at,
-                                           log_joint_marginal, sample_hyper, values_of)
+from spcoa_jax.concepts.hyperprior import (
+    FIXED,
+    HyperPrior,
+    HyperValues,
+    hyper_at,
+    log_joint_marginal,
+    sample_hyper,
+    values_of,
+)
 from spcoa_jax.concepts.split_merge import split_merge
-from spcoa_jax.concepts.switch import (concept_words, init_switches, log_switch_evidence,
-                                       sample_background, switch_concepts)
+from spcoa_jax.concepts.switch import (
+    background_table,
+    concept_words,
+    init_switches,
+    init_templates,
+    log_switch_evidence,
+    rarest_word_start,
+    sample_background,
+    switch_concepts,
+)
 
 SAMPLERS = ("blocked", "collapsed")
-SWITCH_STARTS = ("coin", "background", "mixed")
+SWITCH_STARTS = ("coin", "background", "mixed", "rare")
+BACKGROUND, COIN, RARE = 0, 1, 2
+"""Codes of a chain's start (:func:`init_state`)."""
 X_SD = 0.1
 """Default sd (m) of eq. 21's prior N(x_t | x̂_t, x_sd² I) around the estimated positions."""
 
@@ -54,6 +70,7 @@ class GibbsState(NamedTuple):
     precision: jax.Array  # [K, D, D] upper-triangular M_k, Σ_k⁻¹ = M_k M_kᵀ, drawn with theta
     s: jax.Array | None   # [N, J] concept tokens of O_t's j-th word (switch model; else None)
     h: HyperValues        # the hyper-parameters the chain holds (drawn under a HyperPrior)
+    template: jax.Array | None = None  # [N] sentence template g_t (switch model; else None)
 
 
 def log_gaussian_precision(mu, M, x):
@@ -156,7 +173,9 @@ class Chain(NamedTuple):
     one word in one utterance at most; ``max_count`` bounds every count (the hyper-priors'
     histograms); ``trace`` records every sweep's :class:`Trace`; ``split_merge`` > 0 adds that
     many split–merge proposals of whole concepts after each sweep's C_t (collapsed sampler
-    only, :mod:`~spcoa_jax.concepts.split_merge`)."""
+    only, :mod:`~spcoa_jax.concepts.split_merge`); ``templates``: the switch model's background
+    as a mixture of that many sentence templates (1: one background;
+    :mod:`~spcoa_jax.concepts.switch`)."""
 
     sampler: str = "blocked"
     words_per_utterance: int = 8
@@ -165,6 +184,7 @@ class Chain(NamedTuple):
     max_count: int = 0
     trace: bool = False
     split_merge: int = 0
+    templates: int = 1
 
 
 class Trace(NamedTuple):
@@ -182,8 +202,9 @@ def log_joint_state(state: GibbsState, O, hyper: Hyper, word_mask=None, chain: C
     concept = _concept_table(O, words, state.s)
     lj = log_joint_marginal(state.x, concept, state.C, state.i, hyper, chain.prior, word_mask,
                             chain.max_count)
-    if chain.repeat:  # what the background and the switches add
-        lj = lj + log_switch_evidence(O, concept, hyper, word_mask)
+    if chain.repeat:  # what the background, its templates and the switches add
+        lj = lj + log_switch_evidence(O, concept, hyper, word_mask, state.template,
+                                      chain.templates, chain.prior.beta_bg, chain.max_count)
     return lj
 
 
@@ -234,7 +255,7 @@ def indifferent_theta(L: int, K: int, V: int, D: int, word_mask=None) -> tuple[T
 
 
 def init_state(key, x, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
-               words: SparseWords | None = None, coin=False) -> GibbsState:
+               words: SparseWords | None = None, start=COIN) -> GibbsState:
     """A random start: C_t uniform over L and Θ indifferent (:func:`indifferent_theta`), so
     that the first sweep's i_t are uniform over K (``word_mask [V]``: the vocabulary, when O's
     columns are padded). Under the switch model each token's switch starts as a fair coin
@@ -245,12 +266,15 @@ def init_state(key, x, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
     k_C, k_s = jax.random.split(key)
     N = x.shape[0]
     C = jax.random.randint(k_C, (N,), 0, hyper.L, dtype=jnp.int32)
-    s = None
+    s = g = None
     if chain.repeat:
-        s = jnp.where(coin, init_switches(k_s, words.count, chain.repeat),
+        s = jnp.where(start == COIN, init_switches(k_s, words.count, chain.repeat),
                       jnp.zeros_like(words.count))
+        g = init_templates(jax.random.fold_in(k_s, 1), N, chain.templates)
+        C_rare, s_rare = rarest_word_start(words.index, words.count, O.shape[1], hyper.L)
+        C, s = jnp.where(start == RARE, C_rare, C), jnp.where(start == RARE, s_rare, s)
     theta, M = indifferent_theta(hyper.L, hyper.K, O.shape[1], x.shape[1], word_mask)
-    return GibbsState(C, jnp.zeros(N, jnp.int32), theta, x, M, s, values_of(hyper))
+    return GibbsState(C, jnp.zeros(N, jnp.int32), theta, x, M, s, values_of(hyper), g)
 
 
 def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x: bool = False,
@@ -265,7 +289,7 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
     before Θ (:func:`~spcoa_jax.concepts.hyperprior.sample_hyper`)."""
     k_i, k_C, k_theta, k_x = jax.random.split(key, 4)
     h = hyper_at(hyper, state.h, chain.prior)
-    theta, s = state.theta, state.s
+    theta, s, g = state.theta, state.s, state.template
     # eq. 12: i_t ∝ N(x_t | μ_k, Σ_k) φ_{C_t, k}
     i = categorical(k_i, log_gaussian_precision(theta.mu, state.precision, state.x)
                     + theta.log_phi[state.C])
@@ -274,8 +298,8 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
                         + theta.log_pi)
     elif chain.repeat:
         V = O.shape[1] if word_mask is None else jnp.sum(word_mask)
-        C, s = switch_concepts(k_C, state.C, i, s, words.index, words.count, O.shape[1], V, h,
-                               chain.repeat, word_power)
+        C, s, g = switch_concepts(k_C, state.C, i, s, g, words.index, words.count, O.shape[1],
+                                  V, h, chain.repeat, chain.templates, word_power)
     else:
         C = collapsed_concepts(k_C, state.C, i, O, words, h, word_power, word_mask)
     if words is not None and chain.split_merge and C.shape[0] > 1:
@@ -286,7 +310,10 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
     c = counts(state.x, _concept_table(O, words, s), C, i, hyper.L, hyper.K)
     if chain.prior != FIXED:
         k_theta, k_h = jax.random.split(k_theta)
-        values = sample_hyper(k_h, c, h, values, chain.prior, word_mask, chain.max_count)
+        background = None if s is None else background_table(
+            O, _concept_table(O, words, s), g, chain.templates)
+        values = sample_hyper(k_h, c, h, values, chain.prior, word_mask, chain.max_count,
+                              background)
         h = hyper_at(hyper, values, chain.prior)
     # the collapsed sweep never reads W: it is drawn once, by run_chain
     theta, M = sample_theta(k_theta, c._replace(n_lv=word_power * c.n_lv), h, word_mask,
@@ -294,23 +321,23 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
     if words is not None:
         theta = theta._replace(log_W=state.theta.log_W)
     positions = (resample_positions(k_x, x, i, theta.mu, M, x_sd) if resample_x else state.x)
-    return GibbsState(C, i, theta, positions, M, s, values)
+    return GibbsState(C, i, theta, positions, M, s, values, g)
 
 
 def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
               resample_x: bool = False, x_sd: float = X_SD, word_mask=None,
-              chain: Chain = Chain(), coin=False) -> tuple[GibbsState, Trace | None]:
+              chain: Chain = Chain(), start=COIN) -> tuple[GibbsState, Trace | None]:
     """A random start followed by ``iterations`` sweeps; the first ``anneal`` of them raise the
     words' likelihood to a power rising linearly to 1, so the early sweeps organise the
     concepts around positions before the phrase words can lock them in. ``chain`` says how
     (:class:`Chain`); the collapsed sampler reads each O_t's ``words_per_utterance`` (J)
     largest entries, so J must be at least the most distinct words of an utterance
-    (:func:`words_bucket`); ``coin``: the switches' start (:func:`init_state`). Returns the
+    (:func:`words_bucket`); ``start``: the chain's start (:func:`init_state`). Returns the
     final state and, with ``chain.trace``, its :class:`Trace` (else None)."""
     k_init, k_run = jax.random.split(key)
     words = (sparse_words(O, chain.words_per_utterance) if chain.sampler == "collapsed"
              else None)
-    state = init_state(k_init, x, O, hyper, word_mask, chain, words, coin)
+    state = init_state(k_init, x, O, hyper, word_mask, chain, words, start)
     power = jnp.minimum(1.0, (jnp.arange(iterations, dtype=jnp.float32) + 1.0) / max(anneal, 1))
 
     def _step(s, j):
@@ -330,7 +357,8 @@ def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
                                         word_mask)
         if chain.repeat:
             log_W0, log_lambda = sample_background(jax.random.fold_in(k_W, 1), O, concept, h,
-                                                   True if word_mask is None else word_mask)
+                                                   True if word_mask is None else word_mask,
+                                                   state.template, chain.templates)
             theta = theta._replace(log_W0=log_W0, log_lambda=log_lambda)
         state = state._replace(theta=theta, precision=M)
     return state, trace

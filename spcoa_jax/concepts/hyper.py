@@ -10,13 +10,21 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import gammaln, logsumexp
 
-from kernels.samplers import (bartlett_from, bartlett_shapes, inverse_wishart_from, log_gamma,
-                              normals, tiny_matmul, tiny_matvec)
+from kernels.samplers import (
+    bartlett_from,
+    bartlett_shapes,
+    inverse_wishart_from,
+    log_gamma,
+    normals,
+    tiny_matmul,
+    tiny_matvec,
+)
 
 
 class Hyper(NamedTuple):
     """h = {α, γ, β0, m0, κ0, V0, ν0} and the weak-limit sizes L, K (paper §IV-A, in metres), and
-    the background-switch word model's β_bg, a, b (read only under ``words="switch"``).
+    the background-switch word model's β_bg, a, b (read only under ``words="switch"`` and
+    ``"templates"``) and its templates' G, η (``"templates"`` only).
 
     Plain Python numbers and tuples, so a Hyper is hashable and can be a static argument.
     """
@@ -33,6 +41,8 @@ class Hyper(NamedTuple):
     beta_bg: float = 0.5        # background word model W_0 ~ Dir(β_bg) (concepts/switch.py)
     lambda_a: float = 1.0       # λ ~ Beta(a, b): the share of concept words among the tokens
     lambda_b: float = 1.0
+    G: int = 10                 # number of sentence templates (weak limit; words="templates")
+    eta: float = 1.0            # template proportions ρ ~ Dir(η/G)
 
 
 ABSENT_LOG_W = -1e30
@@ -93,7 +103,7 @@ def niw_posterior(c: Counts, hyper: Hyper):
     return m_n + c.centre, kappa_n, 0.5 * (V_n + jnp.swapaxes(V_n, -1, -2)), nu_n
 
 
-def _log_dirichlet_multinomial(n, a, mask=None):
+def log_dirichlet_multinomial(n, a, mask=None):
     """log ∫ Π_j p_j^{n_j} Dir(p | a) dp along the last axis (a broadcasts against n); with a
     boolean ``mask`` (broadcasting likewise) the Dirichlet is over the masked-in entries only."""
     a = jnp.broadcast_to(a, n.shape)
@@ -121,9 +131,9 @@ def log_niw_evidence(c: Counts, hyper: Hyper):
 def concept_terms(n_l, n_lk, n_lv, hyper: Hyper, word_mask=None) -> dict:
     """The collapsed joint's factors that the concept indices touch, from their counts: γ (π's
     Dirichlet–multinomial), α (the φ_l's) and β0 (the W_l's)."""
-    return {"gamma": _log_dirichlet_multinomial(n_l, hyper.gamma / hyper.L),
-            "alpha": jnp.sum(_log_dirichlet_multinomial(n_lk, hyper.alpha / hyper.K)),
-            "beta0": jnp.sum(_log_dirichlet_multinomial(n_lv, hyper.beta0, word_mask))}
+    return {"gamma": log_dirichlet_multinomial(n_l, hyper.gamma / hyper.L),
+            "alpha": jnp.sum(log_dirichlet_multinomial(n_lk, hyper.alpha / hyper.K)),
+            "beta0": jnp.sum(log_dirichlet_multinomial(n_lv, hyper.beta0, word_mask))}
 
 
 def factor_terms(c: Counts, hyper: Hyper, word_mask=None) -> dict:

@@ -23,8 +23,14 @@ import numpy as np
 from jax.scipy.special import gammaln, logsumexp
 
 from kernels.samplers import categorical
-from spcoa_jax.concepts.hyper import (Counts, Hyper, counts, factor_terms, log_joint_collapsed,
-                                      log_niw_evidence)
+from spcoa_jax.concepts.hyper import (
+    Counts,
+    Hyper,
+    counts,
+    factor_terms,
+    log_joint_collapsed,
+    log_niw_evidence,
+)
 
 
 def log_grid(low: float, high: float, n: int) -> tuple[float, ...]:
@@ -39,9 +45,12 @@ class HyperPrior(NamedTuple):
     V0: tuple | None = log_grid(0.01, 10.0, 13)
     alpha: tuple | None = None
     gamma: tuple | None = None
+    beta_bg: tuple | None = None   # the switch model's background words (its templates' ψ_g)
 
 
-FIXED = HyperPrior(None, None, None, None)
+BETA_BG_GRID = log_grid(0.001, 1.0, 13)
+"""β_bg's grid where the template model draws it (``experiments.learning.model_spec``)."""
+FIXED = HyperPrior(None, None, None, None, None)
 """No hyper-priors: the values of ``Hyper`` (the paper's sampler)."""
 
 
@@ -84,11 +93,13 @@ class HyperValues(NamedTuple):
     V0: jax.Array      # [D, D]
     alpha: jax.Array   # []
     gamma: jax.Array   # []
+    beta_bg: jax.Array  # []
 
 
 def values_of(hyper: Hyper) -> HyperValues:
     return HyperValues(jnp.float32(hyper.beta0), jnp.asarray(hyper.V0, jnp.float32),
-                       jnp.float32(hyper.alpha), jnp.float32(hyper.gamma))
+                       jnp.float32(hyper.alpha), jnp.float32(hyper.gamma),
+                       jnp.float32(hyper.beta_bg))
 
 
 def hyper_at(hyper: Hyper, values: HyperValues, prior: HyperPrior) -> Hyper:
@@ -98,9 +109,20 @@ def hyper_at(hyper: Hyper, values: HyperValues, prior: HyperPrior) -> Hyper:
                              if getattr(prior, name) is not None})
 
 
-def _grid_evidence(c: Counts, hyper: Hyper, prior: HyperPrior, word_mask, max_count: int):
-    """Per sampled hyper-parameter, [G] the log evidence of its factor at each grid value."""
+def background_grid_evidence(background, word_mask, grid, max_count: int):
+    """[grid] Σ_g log DirMult(m_g· | β_bg) of the background table [G, V] at each β_bg."""
+    mask = True if word_mask is None else word_mask[None, :]
+    return log_dirichlet_multinomial_grid(background, mask, grid, 1.0, max_count)
+
+
+def _grid_evidence(c: Counts, hyper: Hyper, prior: HyperPrior, word_mask, max_count: int,
+                   background=None):
+    """Per sampled hyper-parameter, [G] the log evidence of its factor at each grid value
+    (β_bg's from the switch model's ``background`` table, where it has one)."""
     out = {}
+    if prior.beta_bg is not None and background is not None:
+        out["beta_bg"] = background_grid_evidence(background, word_mask, prior.beta_bg,
+                                                  max_count)
     if prior.beta0 is not None:
         mask = True if word_mask is None else word_mask[None, :]
         out["beta0"] = log_dirichlet_multinomial_grid(c.n_lv, mask, prior.beta0, 1.0, max_count)
@@ -118,11 +140,13 @@ def _grid_evidence(c: Counts, hyper: Hyper, prior: HyperPrior, word_mask, max_co
 
 
 def sample_hyper(key, c: Counts, hyper: Hyper, values: HyperValues, prior: HyperPrior,
-                 word_mask, max_count: int) -> HyperValues:
+                 word_mask, max_count: int, background=None) -> HyperValues:
     """Each hyper-parameter of ``prior`` drawn from its conditional given the counts (Θ
-    integrated out), the others kept; ``max_count`` bounds every integer count of ``c``."""
-    evidence = _grid_evidence(c, hyper, prior, word_mask, max_count)
+    integrated out), the others kept; ``max_count`` bounds every integer count of ``c`` and of
+    the switch model's ``background`` table [G, V] (β_bg's factor)."""
+    evidence = _grid_evidence(c, hyper, prior, word_mask, max_count, background)
     keys = dict(zip(HyperValues._fields, jax.random.split(key, 4)))
+    keys["beta_bg"] = jax.random.fold_in(key, 4)   # apart, so the first four draw as before
     drawn = {name: sample_on_grid(keys[name], lw, getattr(prior, name))
              for name, lw in evidence.items()}
     if "V0" in drawn:

@@ -19,11 +19,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spcoa_jax.concepts.fit import WORD_MODES
+from spcoa_jax.concepts.gibbs import SWITCH_STARTS
 from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import CONCEPT_MCL
-from spcoa_jax.tomlfile import read_toml
 from spcoa_jax.speech.segment import METHODS, TYPE_MOVES
+from spcoa_jax.tomlfile import read_toml
 
 MODELS = ("spcoa", "spcoa_paper", "dpm")
 """Spatial-concept models: the engine's SpCoA (positions and words), the paper's model as printed,
@@ -80,11 +82,14 @@ class Gibbs:
     anneal: int = 0
     select: str = "joint"    # chain selection: "joint" | "likelihood" | "mi"
     sampler: str = "collapsed"  # C_t: "collapsed" (W, φ, π integrated out) | "blocked" (eq. 13)
-    words: str = "switch"    # word model: "switch" (concept or background word per token) |
-                             # "mi" (weighted by mutual information with place) | "all"
+    words: str = "templates"  # word model: "templates" (concept or background word per
+                             # token, the background a mixture of sentence templates) |
+                             # "switch" (one background) | "mi" (weighted by mutual
+                             # information with place) | "all" (the paper's)
     hyper_prior: bool = True  # draw β0 and V0 from hyper-priors (concepts/hyperprior.py)
     split_merge: int = 0     # split-merge proposals of whole concepts a sweep (collapsed)
-    switch_start: str = "coin"  # the switches' start: "coin" | "background" | "mixed"
+    switch_start: str = "rare"  # the chains' start: "coin" | "background" | "mixed" | "rare"
+                             # (half the chains from the rarest words: concepts/fit.py)
     L: int = 50
     K: int = 50
     alpha: float = 1.5
@@ -114,6 +119,23 @@ class MCL:
                              # < 1 (the preset spcoa_jax/presets/concept_mcl.toml)
 
 
+STRESS_MODELS = ("spcoa_paper", "switch", "templates", "dpm", "kmeans")
+"""The columns of the stress table (experiments/stress.py): the paper's model as printed, the
+switch word model (the default before 2026-12-25), the template model (the default since), the
+words-only DPM with the default word model, and k-means on the positions at the true k."""
+
+
+@dataclass(frozen=True)
+class Stress:
+    datasets: tuple = ()     # non-empty: run the stress protocol (experiments/stress.py) on
+                             # these SpCoDataset folders (names under $SPCOA_DATA/SpCoDataset,
+                             # or paths) and built-in worlds ("room", "floor")
+    points: tuple = ("sigma=0", "sigma=1", "sigma=2", "sigma=3", "two_spots=5", "per_place=2")
+    models: tuple = STRESS_MODELS
+    seeds: int = 2
+    first_seed: int = 0
+
+
 @dataclass(frozen=True)
 class Distributed:
     num_processes: int = 1   # > 1: jax.distributed.initialize (see experiments/__init__.py)
@@ -131,29 +153,31 @@ class Config:
     gibbs: Gibbs = field(default_factory=Gibbs)
     mcl: MCL = field(default_factory=MCL)
     distributed: Distributed = field(default_factory=Distributed)
+    stress: Stress = field(default_factory=Stress)
     sweep: tuple = ()        # ((dotted key, (values...)), ...)
 
 
 _CHOICES = {
     "world.source": SOURCES, "teaching.positions": POSITIONS, "dataset.units": ("", "m", "cm"),
-    "speech.methods": METHODS, "gibbs.models": MODELS,
+    "speech.methods": METHODS, "gibbs.models": MODELS, "stress.models": STRESS_MODELS,
     "gibbs.select": ("joint", "likelihood", "mi"),
-    "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": ("switch", "mi", "all"),
-    "gibbs.switch_start": ("coin", "background", "mixed"),
+    "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": WORD_MODES,
+    "gibbs.switch_start": SWITCH_STARTS,
     "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
     "mcl.speech_likelihood": ("conditional", "joint"),
 }
 _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "speech.iterations",
              "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
-             "mcl.max_vocab", "distributed.num_processes", "gibbs.alpha", "gibbs.gamma",
+             "mcl.max_vocab", "distributed.num_processes", "stress.seeds", "gibbs.alpha", "gibbs.gamma",
              "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
-_NON_NEGATIVE = {"experiment.first_trial", "speech.noise", "speech.type_moves", "gibbs.anneal",
+_NON_NEGATIVE = {"experiment.first_trial", "stress.first_seed", "speech.noise", "speech.type_moves", "gibbs.anneal",
                  "gibbs.split_merge", "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}
 
 
 _SECTIONS = {"experiment": Experiment, "world": World, "dataset": Dataset, "teaching": Teaching,
-             "speech": Speech, "gibbs": Gibbs, "mcl": MCL, "distributed": Distributed}
+             "speech": Speech, "gibbs": Gibbs, "mcl": MCL, "distributed": Distributed,
+             "stress": Stress}
 
 
 def _check_value(dotted: str, value: Any, default: Any, where) -> Any:

@@ -14,7 +14,7 @@ from spcoa_jax.concepts.dpm import fit_dpm
 from spcoa_jax.concepts.fit import FitResult, concepts_used, fit, selected_state
 from spcoa_jax.concepts.gibbs import GibbsState, concepts_holding
 from spcoa_jax.concepts.hyper import Hyper
-from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
+from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, FIXED, HyperPrior
 from spcoa_jax.experiments.teaching import Teaching, ari_against, place_name_par
 from spcoa_jax.speech.corpus import TRANSCRIPTS, Corpus, heard_corpus
 
@@ -31,18 +31,22 @@ class ModelSpec(NamedTuple):
     switch_start: str = "coin"  # the switches' start (gibbs.SWITCH_STARTS)
 
 
-def model_spec(model: str, hyper: Hyper, *, words: str = "switch", sampler: str = "collapsed",
-               hyper_prior: bool = True, split_merge: int = 0,
-               switch_start: str = "coin") -> ModelSpec:
+def model_spec(model: str, hyper: Hyper, *, words: str = "templates",
+               sampler: str = "collapsed", hyper_prior: bool = True, split_merge: int = 0,
+               switch_start: str = "rare") -> ModelSpec:
     """``"spcoa"``: the engine's model (``words``, ``sampler`` and, with ``hyper_prior``,
-    β0 and V0 drawn from their hyper-priors: :class:`~spcoa_jax.concepts.hyperprior.HyperPrior`;
-    β0 stays fixed under the fractional counts of ``words="mi"``). ``"spcoa_paper"``: the paper's
+    β0 and V0 drawn from their hyper-priors: :class:`~spcoa_jax.concepts.hyperprior.HyperPrior`,
+    and β_bg too under ``words="templates"``; β0 stays fixed under the fractional counts of
+    ``words="mi"``). The default: the template word model, half the chains started from the
+    rarest words (``switch_start="rare"``; chosen on the stress grid, docs/log.md 2026-12-25). ``"spcoa_paper"``: the paper's
     model as printed, every word a concept word, its hyper-parameters (``Hyper()``'s, at
     ``hyper``'s L and K), the blocked sampler. ``"dpm"``: the words-only baseline with the same
     word model and priors as ``"spcoa"``. ``split_merge``: proposals a sweep of whole concepts,
     ``switch_start``: where the switches start (neither in ``"spcoa_paper"``: the paper's
     sampler)."""
     prior = HyperPrior() if hyper_prior else FIXED
+    if words == "templates" and hyper_prior:
+        prior = prior._replace(beta_bg=BETA_BG_GRID)
     if words == "mi":
         prior = prior._replace(beta0=None)
     if model == "spcoa_paper":
@@ -76,29 +80,34 @@ class SeedLearned(NamedTuple):
     corpus: Corpus
 
 
-DIAGNOSTICS = ("log_joint", "selection_gap", "agreement_selected", "agreement_pairwise",
-               "concepts_spread", "rhat_log_joint", "rhat_concepts")
+DIAGNOSTICS = ("log_joint", "selection_gap", "log_joint_spread", "agreement_selected",
+               "agreement_pairwise", "concepts_spread", "rhat_log_joint", "rhat_concepts",
+               "shared_top_words")
 """Per seed, label-invariant diagnostics of the chains (``spcoa learn`` reports their mean)."""
 
 
 def chain_diagnostics(r: FitResult) -> dict[str, float]:
-    """The selected chain's log joint and its lead over the best other chain, the mean ARI of
+    """The selected chain's log joint and its lead over the best other chain, the sd of the
+    chains' log joints, the mean ARI of
     the selected chain's concepts against the other chains' and among all chains, the sd of
     the number of concepts over chains (all the same where the chains found one mode), and the
     rank-normalised split-R̂ of the log joint and of the number of concepts over the second half
     of the sweeps (NaN without a trace of at least 8 sweeps or with one chain; inf where chains
-    stay at different constant values)."""
+    stay at different constant values), and :func:`shared_top_words` of the selected chain."""
     C = np.asarray(r.state.C)
     L = r.state.theta.log_pi.shape[-1]
     agreement = coclustering_agreement(C, r.selected, L)
     used = np.asarray(concepts_holding(jnp.asarray(C), L))  # per chain
     return {"log_joint": float(r.log_joint[r.selected]),
             "selection_gap": selection_gap(r.log_joint, r.selected),
+            "log_joint_spread": float(np.std(np.asarray(r.log_joint, np.float64))),
             "agreement_selected": float(agreement.selected),
             "agreement_pairwise": float(agreement.pairwise),
             "concepts_spread": float(np.std(used)),
             "rhat_log_joint": _rhat(None if r.trace is None else r.trace.log_joint),
-            "rhat_concepts": _rhat(None if r.trace is None else r.trace.concepts)}
+            "rhat_concepts": _rhat(None if r.trace is None else r.trace.concepts),
+            "shared_top_words": shared_top_words(r.state.theta.log_W[r.selected],
+                                                 r.state.C[r.selected], L)}
 
 
 def _rhat(trace) -> float:
@@ -139,6 +148,30 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
             scores["PAR_name"] += place_name_par(s.theta, teaching, corpus.syllables)
         first = first or SeedLearned(s, r, corpus)
     return scores, first
+
+
+def shared_top_words(log_W, C, L: int) -> float:
+    """Share of the concepts holding a datum whose most probable word is also the most probable
+    word of at least half of those concepts: near 1 when the concepts are sentence templates
+    ("ここ", "です" on top everywhere), near 0 when each concept has a name of its own."""
+    used = np.flatnonzero(np.bincount(np.asarray(C), minlength=L) > 0)
+    if used.size < 2:
+        return 0.0
+    top = np.argmax(np.asarray(log_W)[used], axis=1)
+    return float(np.mean(np.bincount(top)[top] >= used.size / 2))
+
+
+def learning_warnings(scores: dict) -> list[str]:
+    """What a user should act on, from the seeds' diagnostics (``learn_seeds``' scores)."""
+    out = []
+    if np.mean(scores["shared_top_words"]) >= 0.5:
+        out.append("the concepts look like sentence templates: most share their top word "
+                   "(try --word-model templates, or check the positions' spread)")
+    gap, spread = np.nanmean(scores["selection_gap"]), np.nanmean(scores["log_joint_spread"])
+    if np.isfinite(gap) and gap < spread:
+        out.append(f"the selected chain leads the next by {gap:.1f} nats, less than the chains' "
+                   f"log joints spread ({spread:.1f}): more chains or sweeps may change the answer")
+    return out
 
 
 def top_words(learned: SeedLearned, L: int, top: int) -> dict[int, list[str]]:

@@ -29,13 +29,29 @@ from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
 from spcoa_jax.experiments.learning import ModelSpec, fit_model, model_spec
-from spcoa_jax.experiments.teaching import (Teaching, ari_against, dataset_teaching,
-                                            place_name_par, world_teaching)
-from spcoa_jax.localize.concept_mcl import (SpeechEvidence, Utterances, concept_hooks,
-                                            speech_evidence, utterances)
+from spcoa_jax.experiments.teaching import (
+    Teaching,
+    ari_against,
+    dataset_teaching,
+    place_name_par,
+    world_teaching,
+)
+from spcoa_jax.localize.concept_mcl import (
+    SpeechEvidence,
+    Utterances,
+    concept_hooks,
+    speech_evidence,
+    utterances,
+)
 from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at
-from spcoa_jax.localize.problem import (Problem, arrays_only, data_problem, length_groups,
-                                        scatter_rows, trial_problem)
+from spcoa_jax.localize.problem import (
+    Problem,
+    arrays_only,
+    data_problem,
+    length_groups,
+    scatter_rows,
+    trial_problem,
+)
 from spcoa_jax.localize.run import localize, test_run_config, test_run_start
 from spcoa_jax.rows import row_width, run_rows
 from spcoa_jax.speech.segment import METHODS

@@ -43,9 +43,20 @@ from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments import hearing, pipeline, scale
 from spcoa_jax.experiments.config import Config, to_dict, with_value
-from spcoa_jax.experiments.results import (BASELINE, POSITIONS, RESULTS, Progress, append_line,
-                                           conditions, read_results, save_npz, summarize,
-                                           summary_markdown, write_atomic)
+from spcoa_jax.experiments.results import (
+    BASELINE,
+    POSITIONS,
+    RESULTS,
+    Progress,
+    append_line,
+    conditions,
+    read_results,
+    save_npz,
+    summarize,
+    summary_markdown,
+    write_atomic,
+)
+from spcoa_jax.experiments.stress import run_stress
 from spcoa_jax.metrics import ear
 
 # --- the runner --------------------------------------------------------------------------
@@ -80,6 +91,10 @@ def run_experiment(config: Config, out: str | Path | None = None, progress: bool
     summary (for a ``[sweep]``, point name → summary)."""
     out = Path(out or config.experiment.out)
     scale.initialize(config)
+    if config.stress.datasets:
+        return run_stress(config.stress, out, config.gibbs.chains, config.gibbs.iterations,
+                          progress=(lambda line: print(line, file=sys.stderr)) if progress
+                          else (lambda line: None))
     if config.sweep:
         return _run_sweep(config, out, progress)
     return _run_one(config, out, progress)

@@ -19,14 +19,18 @@ from spcoa_jax.localize.problem import field_params, world_problem
 from spcoa_jax.robot.sensor import likelihood_field
 
 
-def _best_seconds(fn, repeats: int) -> float:
+def _best_seconds(fn, repeats: int) -> tuple[float, float]:
+    """The best of ``repeats`` timed calls of ``fn``, and what the first, untimed call took beyond
+    one run: its compilation, or its load from the persistent compilation cache."""
+    start = time.perf_counter()
     jax.block_until_ready(fn())  # compile and warm up: not timed
+    first = time.perf_counter() - start
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
         jax.block_until_ready(fn())
         best = min(best, time.perf_counter() - start)
-    return best
+    return best, max(first - best, 0.0)
 
 
 def _tiled(grid, scale: int):
@@ -39,7 +43,9 @@ def mcl_throughput(particles: int = 100_000, steps: int = 50, repeats: int = 3, 
                    map_scale: int = 1) -> dict:
     """Particle-steps and beam evaluations per second of ``steps`` MCL steps of ``particles``
     particles (best of ``repeats``), with fixed-lag smoothing of ``lag`` steps, on the room's
-    map tiled ``map_scale`` × ``map_scale``; and of the sensor model alone."""
+    map tiled ``map_scale`` × ``map_scale``; and of the sensor model alone. ``run_s`` (=
+    ``seconds``) is the best timed run of the MCL scan, ``compile_s`` what its first call took
+    beyond that (compiling, or loading from the persistent compilation cache)."""
     problem = world_problem("room", 0, beam_stride=1)
     stream = problem.stream
     u, z = stream.u[: steps], stream.z[: steps]
@@ -49,13 +55,14 @@ def mcl_throughput(particles: int = 100_000, steps: int = 50, repeats: int = 3, 
              particles_uniform(jax.random.key(1), grid, particles))
     config = MCLConfig(lag=lag)
     key = jax.random.key(0)
-    seconds = _best_seconds(lambda: mcl(key, start, u, z, model, problem.noise, config), repeats)
+    seconds, compile_s = _best_seconds(
+        lambda: mcl(key, start, u, z, model, problem.noise, config), repeats)
     sensor_only = jax.jit(lambda z_t, x: model.log_likelihood(z_t, x))
-    sensor_seconds = _best_seconds(lambda: sensor_only(z[0], start.x), repeats * 5)
+    sensor_seconds, _ = _best_seconds(lambda: sensor_only(z[0], start.x), repeats * 5)
     steps, beams = int(u.shape[0]), int(z.shape[1])
     return {
         "particles": particles, "beams": beams, "steps": steps, "lag": lag,
-        "seconds": seconds,
+        "seconds": seconds, "run_s": seconds, "compile_s": compile_s,
         "beam_evals_per_s": particles * beams * steps / seconds,
         "particle_steps_per_s": particles * steps / seconds,
         "sensor_only_beam_evals_per_s": particles * beams / sensor_seconds,

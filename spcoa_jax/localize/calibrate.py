@@ -45,16 +45,29 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from spcoa_jax.robot.motion import (OdometryNoise, compose, make_noise, noise_std,
-                                       odometry_increments, wrap_angle)
-from spcoa_jax.robot.sensor import (LikelihoodFieldParams, RangeSensor, ShortParams,
-                                       boundary_distance, likelihood_field,
-                                       likelihood_field_params, mix_short, ray_caster,
-                                       short_params)
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import SIGVERSE_V2
 from spcoa_jax.localize.problem import field_params
 from spcoa_jax.robot.grid import OccupancyGrid
+from spcoa_jax.robot.motion import (
+    OdometryNoise,
+    compose,
+    make_noise,
+    noise_std,
+    odometry_increments,
+    wrap_angle,
+)
+from spcoa_jax.robot.sensor import (
+    LikelihoodFieldParams,
+    RangeSensor,
+    ShortParams,
+    boundary_distance,
+    likelihood_field,
+    likelihood_field_params,
+    mix_short,
+    ray_caster,
+    short_params,
+)
 from spcoa_jax.world.scenario import make_trial
 from spcoa_jax.world.sigverse import MIN_TRANS
 from spcoa_jax.world.spcodataset import SpCoData, load_spcodataset

@@ -58,10 +58,10 @@ from jax.tree_util import Partial
 
 from kernels.resampling import ess, resample_if_needed
 from spcoa_jax.localize import smoother
+from spcoa_jax.robot.grid import OccupancyGrid, free_mask, sample_free_poses, world_to_cell
 from spcoa_jax.robot.motion import OdometryNoise, sample_motion, wrap_angle
 from spcoa_jax.robot.pose import weighted_pose_mean
 from spcoa_jax.robot.sensor import SensorModel, scan_log_likelihood
-from spcoa_jax.robot.grid import OccupancyGrid, free_mask, sample_free_poses, world_to_cell
 
 
 class LogLikelihoodHook(Protocol):

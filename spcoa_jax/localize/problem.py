@@ -21,10 +21,20 @@ from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import BUILTIN, SIGVERSE_V2, FieldSetting
 from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.robot.motion import OdometryNoise, make_noise
-from spcoa_jax.robot.sensor import (BeamSkip, DistanceFilter, LikelihoodFieldParams,
-                                    RangeSensor, SensorModel, ShortReadings, Tempered, beam_skip,
-                                    likelihood_field, likelihood_field_params, range_lookup,
-                                    short_params)
+from spcoa_jax.robot.sensor import (
+    BeamSkip,
+    DistanceFilter,
+    LikelihoodFieldParams,
+    RangeSensor,
+    SensorModel,
+    ShortReadings,
+    Tempered,
+    beam_skip,
+    likelihood_field,
+    likelihood_field_params,
+    range_lookup,
+    short_params,
+)
 from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
 from spcoa_jax.world.layouts import held_out_sentence
 from spcoa_jax.world.scenario import Trial, make_test_trial, make_trial

@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from kernels.raycast import cast_rays, pad_table
 from kernels.distance import edt
 from kernels.range_table import RangeTable, range_table
+from kernels.raycast import cast_rays, pad_table
 from spcoa_jax.robot.grid import OccupancyGrid, distance_field, free_mask, occupied_mask
 
 

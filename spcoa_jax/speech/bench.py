@@ -40,7 +40,8 @@ def segment_throughput(iterations: int = 100, utterances: int | None = None,
     --lattices`` reads it). ``beam``: the candidate-word beam, None for ``gibbs``'s;
     ``type_moves``: type-based proposals after each sweep. The whole ``gibbs`` call is timed
     (candidate enumeration and the final decoding included); the recognizer and the reading are
-    not."""
+    not. ``run_s`` (= ``seconds``) is that call, ``compile_s`` the warm-up call before it (one
+    sweep over 4 utterances: mostly loading or compiling the numba draw)."""
     if lattices is not None and utterances is not None:
         raise SpcoaError("give --utterances (simulated lattices) or --lattices (a folder), not "
                          "both", key="utterances")
@@ -49,14 +50,16 @@ def segment_throughput(iterations: int = 100, utterances: int | None = None,
     else:
         lats = read_lattice_folder(lattices).lattices
     options = {"type_moves": type_moves, **({} if beam is None else {"beam": beam})}
+    t = time.perf_counter()
     gibbs(jax.random.key(1), lats[:4], 1, **options)  # warm-up: the compiled draw loads or compiles
+    compile_s = time.perf_counter() - t
     t, cpu = time.perf_counter(), time.process_time()
     gibbs(jax.random.key(2), lats, iterations, **options)
     seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
     return {"lattices": "simulated SIGVerseV2" if lattices is None else str(lattices),
             "utterances": len(lats), "iterations": iterations, **options,
             "utterance_iterations_per_s": len(lats) * iterations / seconds,
-            "seconds": seconds,
+            "seconds": seconds, "run_s": seconds, "compile_s": compile_s,
             # the CPU time too: on a shared machine the wall clock also counts other processes
             "utterance_iterations_per_cpu_s": len(lats) * iterations / cpu,
             "nodes_mean": float(np.mean([l.n_nodes for l in lats])),

@@ -28,7 +28,7 @@ import numpy as np
 
 from spcoa_jax.host_rng import host_rng
 from spcoa_jax.speech.lattice import Arc, Lattice, LatticeBatch, best_path, from_arcs, unstack
-from spcoa_jax.speech.syllables import PHONEMES, S, VOWELS
+from spcoa_jax.speech.syllables import PHONEMES, VOWELS, S
 
 K = 3
 """Competing arcs per heard syllable."""

@@ -11,10 +11,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.robot.motion import OdometryNoise, make_noise
 from spcoa_jax.robot.sensor import BeamParams, RangeSensor, beam_params, make_sensor, ray_caster
 from spcoa_jax.world import layouts
-from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.world.simulate import simulate_stream
 from spcoa_jax.world.stream import Stream
 
