@@ -40,6 +40,17 @@ def test_shipped_world_configs_load(name):
     assert cfg.from_dict(cfg.to_dict(c), "round trip") == c
 
 
+def test_shipped_stress_config_loads_and_checks_its_keys():
+    c = cfg.load_config(CONFIGS / "stress.toml")
+    assert c.stress.datasets and set(c.stress.models) <= set(cfg.STRESS_MODELS)
+    assert c.stress.first_seed >= 100   # development seeds, apart from the reported ones
+    assert cfg.from_dict(cfg.to_dict(c), "round trip") == c
+    with pytest.raises(SpcoaError, match="stress.models"):
+        cfg.load_config(CONFIGS / "stress.toml", ['stress.models=["kmeans","oracle"]'])
+    with pytest.raises(SpcoaError, match="stress.seeds"):
+        cfg.load_config(CONFIGS / "stress.toml", ["stress.seeds=0"])
+
+
 def test_shipped_sigverse_config_loads(sigverse_path):
     c = cfg.load_config(CONFIGS / "sigverse_v2.toml", [f"dataset.path={sigverse_path}"])
     assert c.dataset.path == str(sigverse_path)

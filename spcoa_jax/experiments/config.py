@@ -173,6 +173,7 @@ _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "spe
 _NON_NEGATIVE = {"experiment.first_trial", "stress.first_seed", "speech.noise", "speech.type_moves", "gibbs.anneal",
                  "gibbs.split_merge", "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}
+_MAY_BE_EMPTY = {"stress.datasets"}   # empty: no stress protocol (the config's other runs)
 
 
 _SECTIONS = {"experiment": Experiment, "world": World, "dataset": Dataset, "teaching": Teaching,
@@ -189,8 +190,10 @@ def _check_value(dotted: str, value: Any, default: Any, where) -> Any:
         value = tuple(value)
         choices = _CHOICES.get(dotted)
         bad = [v for v in value if choices and v not in choices]
-        if bad or not value or len(set(value)) != len(value):
-            raise SpcoaError(f"expected distinct values from {list(choices)}, got {list(value)}",
+        empty = not value and dotted not in _MAY_BE_EMPTY
+        if bad or empty or len(set(value)) != len(value):
+            among = f" from {list(choices)}" if choices else ""
+            raise SpcoaError(f"expected distinct values{among}, got {list(value)}",
                              path=where, key=dotted)
         return value
     if expected is float and isinstance(value, int) and not isinstance(value, bool):

@@ -9,7 +9,8 @@ onto free space), few utterances per place (``per_place=N``: N kept at random pe
 Defaults are chosen where they hold on the whole grid (docs/log.md), not on one point of it.
 
 A point's draws depend on (seed, point) alone; each (dataset, point, model, seed) is one line
-of ``results.jsonl``, so an interrupted run resumes where it stopped.
+of ``results.jsonl`` (``trial``: the seed, ``condition``: the model), so an interrupted run
+resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.baselines import kmeans_seed
 from spcoa_jax.experiments.config import Stress
 from spcoa_jax.experiments.learning import learn_seeds, model_spec
+from spcoa_jax.experiments.paired import paired_difference
 from spcoa_jax.experiments.results import append_line, mean_std, read_results, write_atomic
 from spcoa_jax.experiments.teaching import Teaching, _with_spots, dataset_teaching, world_teaching
-from spcoa_jax.robot.grid import free_mask, world_to_cell
+from spcoa_jax.robot.grid import free_mask
 from spcoa_jax.world.scenario import make_trial
 from spcoa_jax.world.spcodataset import load_teaching
 
@@ -72,9 +74,10 @@ def free_test(grid) -> Callable:
     if grid is None:
         return lambda p: np.ones(len(p), bool)
     mask = np.asarray(free_mask(grid))
+    origin, resolution = np.asarray(grid.origin), float(grid.resolution)
 
-    def free(p):
-        rc = np.asarray(world_to_cell(grid, np.asarray(p, np.float32)))
+    def free(p):  # world_to_cell's arithmetic in numpy: called once per redraw round
+        rc = np.floor((np.asarray(p)[:, ::-1] - origin[1::-1]) / resolution).astype(np.int64)
         inside = (rc >= 0).all(1) & (rc[:, 0] < mask.shape[0]) & (rc[:, 1] < mask.shape[1])
         rc = np.where(inside[:, None], rc, 0)
         return inside & mask[rc[:, 0], rc[:, 1]]
@@ -151,7 +154,7 @@ def run_stress(stress: Stress, out: Path, chains: int, iterations: int,
     out.mkdir(parents=True, exist_ok=True)
     results = out / "results.jsonl"
     records = read_results(results) if results.exists() else []
-    done = {(r["dataset"], r["point"], r["model"], r["seed"]) for r in records}
+    done = {(r["dataset"], r["point"], r["condition"], r["trial"]) for r in records}
     seeds = range(stress.first_seed, stress.first_seed + stress.seeds)
     for name in stress.datasets:
         teaching_of, grid_of = base_teaching(name)
@@ -162,34 +165,63 @@ def run_stress(stress: Stress, out: Path, chains: int, iterations: int,
                     if (name, point, model, seed) in done:
                         continue
                     teaching = teaching or stressed(teaching_of(seed), grid_of(seed), point, seed)
-                    record = {"dataset": name, "point": point, "model": model, "seed": seed,
+                    record = {"trial": seed, "condition": model, "dataset": name, "point": point,
                               "ARI_C": score_one(teaching, model, seed, chains, iterations)}
                     append_line(results, record)
                     records.append(record)
                     progress(json.dumps(record))
-    summary = summarize_stress([r for r in records if r["seed"] in seeds], stress)
+    summary = summarize_stress([r for r in records if r["trial"] in seeds], stress)
     write_atomic(out / "summary.json", json.dumps(summary, indent=1).encode())
     write_atomic(out / "summary.md", stress_markdown(summary, stress).encode())
     return summary
 
 
+DEFAULT = "templates"
+"""The model the others are compared with, paired over the seeds."""
+
+
 def summarize_stress(records: list[dict], stress: Stress) -> dict:
-    """{dataset: {point: {model: {mean, std, n}}}} of ARI_C."""
+    """{dataset: {point: {model: {mean, std, n}, "paired": {"templates - m": ...}}}} of ARI_C,
+    the paired differences (:func:`~spcoa_jax.experiments.paired.paired_difference`) over the
+    seeds that both models ran."""
     table: dict = {}
     for r in records:
         table.setdefault(r["dataset"], {}).setdefault(r["point"], {}).setdefault(
-            r["model"], []).append(r["ARI_C"])
-    return {d: {p: {m: mean_std(v) for m, v in cell.items()} for p, cell in points.items()}
-            for d, points in table.items()}
+            r["condition"], {})[r["trial"]] = r["ARI_C"]
+    out: dict = {}
+    for d, points in table.items():
+        for p, cell in points.items():
+            row = {m: mean_std(list(v.values())) for m, v in cell.items()}
+            if DEFAULT in cell:
+                row["paired"] = {f"{DEFAULT} - {m}": paired_difference(cell[DEFAULT], v)
+                                 for m, v in cell.items() if m != DEFAULT}
+            out.setdefault(d, {})[p] = row
+    return out
 
 
 def stress_markdown(summary: dict, stress: Stress) -> str:
-    """One row per (dataset, point), one column per model: mean ARI_C over the seeds."""
-    head = "| data | point | " + " | ".join(stress.models) + " |\n"
-    rule = "| --- | --- |" + " --- |" * len(stress.models) + "\n"
-    rows = []
+    """One row per (dataset, point), one column per model: mean ARI_C over the seeds (and n);
+    then the default's paired lead over each other model: mean [95 % interval], seeds ahead."""
+    models = list(stress.models)
+    head = "| data | point | " + " | ".join(models) + " |\n"
+    rule = "| --- | --- |" + " --- |" * len(models) + "\n"
+    others = [m for m in models if m != DEFAULT]
+    head2 = "| data | point | " + " | ".join(f"{DEFAULT} − {m}" for m in others) + " |\n"
+    rule2 = "| --- | --- |" + " --- |" * len(others) + "\n"
+    rows, rows2 = [], []
     for d, points in summary.items():
         for p, cell in points.items():
             rows.append(f"| {d} | {p} | " + " | ".join(
-                f"{cell[m]['mean']:.3f}" if m in cell else "—" for m in stress.models) + " |")
-    return head + rule + "\n".join(rows) + "\n"
+                f"{cell[m]['mean']:.3f} (n={cell[m]['n']})" if m in cell else "—"
+                for m in models) + " |")
+            paired = cell.get("paired", {})
+            rows2.append(f"| {d} | {p} | " + " | ".join(
+                _lead(paired.get(f"{DEFAULT} - {m}")) for m in others) + " |")
+    return (head + rule + "\n".join(rows) + "\n\n" + head2 + rule2 + "\n".join(rows2) + "\n")
+
+
+def _lead(diff: dict | None) -> str:
+    if not diff or "mean" not in diff:
+        return "—"
+    lo, hi = diff["ci95"]
+    return f"{diff['mean']:+.3f} [{lo:+.3f}, {hi:+.3f}], {diff['ahead']}/{diff['n']}"
