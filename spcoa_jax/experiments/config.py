@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spcoa_jax.concepts.fit import WORD_MODES
-from spcoa_jax.concepts.gibbs import SWITCH_STARTS
+from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES
+from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
 from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import CONCEPT_MCL
@@ -98,6 +98,8 @@ class Gibbs:
     kappa0: float = 0.001
     V0: float = 0.1          # V0 = diag(V0, V0) m² (the paper's 1000 cm²)
     nu0: float = 2.0
+    G: int = 10              # sentence templates of words = "templates" (weak limit)
+    eta: float = 1.0         # their proportions ρ ~ Dir(η/G)
 
 
 @dataclass(frozen=True)
@@ -160,8 +162,8 @@ class Config:
 _CHOICES = {
     "world.source": SOURCES, "teaching.positions": POSITIONS, "dataset.units": ("", "m", "cm"),
     "speech.methods": METHODS, "gibbs.models": MODELS, "stress.models": STRESS_MODELS,
-    "gibbs.select": ("joint", "likelihood", "mi"),
-    "gibbs.sampler": ("blocked", "collapsed"), "gibbs.words": WORD_MODES,
+    "gibbs.select": SELECTIONS,
+    "gibbs.sampler": SAMPLERS, "gibbs.words": WORD_MODES,
     "gibbs.switch_start": SWITCH_STARTS,
     "mcl.resampler": ("systematic", "stratified", "multinomial", "residual"),
     "mcl.speech_likelihood": ("conditional", "joint"),
@@ -169,7 +171,8 @@ _CHOICES = {
 _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "speech.iterations",
              "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
              "mcl.max_vocab", "distributed.num_processes", "stress.seeds", "gibbs.alpha", "gibbs.gamma",
-             "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0"}
+             "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0", "gibbs.G",
+             "gibbs.eta"}
 _NON_NEGATIVE = {"experiment.first_trial", "stress.first_seed", "speech.noise", "speech.type_moves", "gibbs.anneal",
                  "gibbs.split_merge", "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}

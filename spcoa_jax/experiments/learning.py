@@ -38,10 +38,11 @@ def model_spec(model: str, hyper: Hyper, *, words: str = "templates",
     β0 and V0 drawn from their hyper-priors: :class:`~spcoa_jax.concepts.hyperprior.HyperPrior`,
     and β_bg too under ``words="templates"``; β0 stays fixed under the fractional counts of
     ``words="mi"``). The default: the template word model, half the chains started from the
-    rarest words (``switch_start="rare"``; chosen on the stress grid, docs/log.md 2026-12-25). ``"spcoa_paper"``: the paper's
-    model as printed, every word a concept word, its hyper-parameters (``Hyper()``'s, at
-    ``hyper``'s L and K), the blocked sampler. ``"dpm"``: the words-only baseline with the same
-    word model and priors as ``"spcoa"``. ``split_merge``: proposals a sweep of whole concepts,
+    rarest words (``switch_start="rare"``; chosen on CC4F with its positions moved, docs/log.md
+    2026-12-25). ``"spcoa_paper"``: the paper's model as printed, every word a concept word, its
+    hyper-parameters (``Hyper()``'s, at ``hyper``'s L and K), the blocked sampler. ``"dpm"``: the
+    words-only baseline with the same word model and priors as ``"spcoa"`` (the switch model
+    where that is ``"templates"``). ``split_merge``: proposals a sweep of whole concepts,
     ``switch_start``: where the switches start (neither in ``"spcoa_paper"``: the paper's
     sampler)."""
     prior = HyperPrior() if hyper_prior else FIXED
@@ -51,9 +52,13 @@ def model_spec(model: str, hyper: Hyper, *, words: str = "templates",
         prior = prior._replace(beta0=None)
     if model == "spcoa_paper":
         return ModelSpec(Hyper(L=hyper.L, K=hyper.K), "all", "blocked", FIXED, True)
-    if model == "dpm":
-        return ModelSpec(hyper._replace(K=1), "all" if words == "mi" else words, sampler,
-                         prior._replace(V0=None), False, split_merge,
+    if model == "dpm":  # without positions a concept and a template are interchangeable roles,
+        # and the template DPM's chains settle on concepts by template (ARI_C ≈ 0 on CC4F and
+        # SIGVerseV2 at every stress point, docs/log.md 2026-12-25): its words-only baseline
+        # keeps the one background of the switch model
+        dpm_words = {"mi": "all", "templates": "switch"}.get(words, words)
+        return ModelSpec(hyper._replace(K=1), dpm_words, sampler,
+                         prior._replace(V0=None, beta_bg=None), False, split_merge,
                          switch_start)
     return ModelSpec(hyper, words, sampler, prior, True, split_merge, switch_start)
 

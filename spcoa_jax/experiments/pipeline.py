@@ -93,7 +93,7 @@ def trial_key(config: Config, trial: int):
 def hyper_of(config: Config) -> Hyper:
     g = config.gibbs
     return Hyper(L=g.L, K=g.K, alpha=g.alpha, gamma=g.gamma, beta0=g.beta0, kappa0=g.kappa0,
-                 V0=((g.V0, 0.0), (0.0, g.V0)), nu0=g.nu0)
+                 V0=((g.V0, 0.0), (0.0, g.V0)), nu0=g.nu0, G=g.G, eta=g.eta)
 
 
 def spec_of(config: Config, model: str) -> ModelSpec:
