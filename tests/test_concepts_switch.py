@@ -24,7 +24,7 @@ from spcoa_jax.concepts.likelihood import log_likelihood, token_log_W
 from spcoa_jax.concepts.switch import log_switch_evidence
 from spcoa_jax.errors import SpcoaError
 
-from enumeration import assert_chains_match, partition_posterior
+from enumeration import assert_chains_match, assert_draws_match, partition_posterior
 
 TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
              V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0, beta_bg=0.7, lambda_a=1.5, lambda_b=1.0)
@@ -240,21 +240,9 @@ def test_template_chains_match_enumerated_posterior(template_fit):
             for c, g in enumerate(np.asarray(states)):
                 key = (canonical(C), canonical(i), canonical(g))
                 exact[key] = exact.get(key, 0.0) + p[a, b, c]
-    from scipy import stats
-    seen = {}
-    for C, i, g in zip(np.asarray(template_fit.state.C), np.asarray(template_fit.state.i),
-                       np.asarray(template_fit.state.template)):
-        key = (canonical(C), canonical(i), canonical(g))
-        seen[key] = seen.get(key, 0) + 1
-    keys = sorted(exact, key=exact.get, reverse=True)
-    expected = np.array([exact[k] for k in keys]) * CHAINS
-    observed = np.array([seen.get(k, 0) for k in keys], float)
-    assert observed.sum() == CHAINS and set(seen) <= set(exact)
-    big = expected >= 5
-    obs = np.append(observed[big], observed[~big].sum())
-    exp = np.append(expected[big], expected[~big].sum())
-    assert big.sum() >= 20                  # the test has power over many cells
-    assert stats.chisquare(obs, exp).pvalue > 1e-3
+    state = template_fit.state
+    assert_draws_match(np.asarray(state.C), np.asarray(state.i), np.asarray(state.template),
+                       exact=exact, min_cells=20)   # the test has power over many cells
 
 
 def test_template_evidence_is_the_product_of_sequential_predictives():
