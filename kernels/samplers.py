@@ -85,6 +85,17 @@ def uniforms(key, shape):
     return _uniform(random_words(key, tuple(shape))[0])
 
 
+def gumbel_of(u):
+    """Standard Gumbel variates −log(−log u) of U(0, 1) draws u: argmax(logits + gumbel) is a
+    categorical draw (the sequential samplers' steps, one uniform block for a whole pass)."""
+    return -jnp.log(-jnp.log(u))
+
+
+def gumbels(key, shape):
+    """Standard Gumbel float32 draws, :func:`gumbel_of` :func:`uniforms`."""
+    return gumbel_of(uniforms(key, shape))
+
+
 def normals(key, shape):
     """N(0, 1) float32 draws by inverse CDF of :func:`uniforms`."""
     return _normal(random_words(key, tuple(shape))[0])

@@ -24,8 +24,8 @@ _all, __getattr__, __dir__ = exports(__name__, {
     "spcoa_jax.speech": ["recognize", "read_lattice_folder", "segment", "Segmentation",
                          "Corpus", "transcript_corpus", "heard_corpus"],
     # spatial concepts
-    "spcoa_jax.concepts": ["Hyper", "HyperPrior", "Theta", "FitResult", "fit", "fit_dpm",
-                           "selected_state",
+    "spcoa_jax.concepts": ["Hyper", "HyperPrior", "ModelSpec", "Theta", "FitResult", "fit",
+                           "fit_dpm", "selected_state",
                            "concepts_used", "log_p_O_given_x", "save_theta", "load_theta"],
     "spcoa_jax.metrics": ["ari", "par_batch", "name_par", "localization_error", "ear"],
     # experiments

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from spcoa_jax.concepts.fit import fit
+from spcoa_jax.concepts.fit import ModelSpec, fit
 from spcoa_jax.concepts.gibbs import collapsed_concepts, sparse_words, words_bucket
 from spcoa_jax.concepts.hyper import (
     ABSENT_LOG_W,
@@ -19,12 +19,15 @@ from spcoa_jax.concepts.hyper import (
     niw_posterior,
     sample_theta,
 )
+from spcoa_jax.concepts.hyperprior import FIXED
 from spcoa_jax.errors import SpcoaError
 
 from enumeration import assert_chains_match, partition_posterior
 
 TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=1.0, m0=(0.0, 0.0), kappa0=1.0,
              V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0)
+PAPER = ModelSpec(TINY, "all", "blocked", FIXED)   # the paper's sampler, hyper-parameters fixed
+COLLAPSED = PAPER._replace(sampler="collapsed")
 X = jnp.array([[0.0, 0.1], [0.2, -0.1], [1.2, 1.0], [0.9, 1.3]])
 O = jnp.array([[1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 1.0, 1.0]])
 
@@ -35,7 +38,7 @@ CHAINS, SWEEPS = 4000, 25  # every fit of the TINY problem below shares this one
 @pytest.fixture(scope="module")
 def tiny_fit():
     with jax.debug_nans(True):
-        return fit(jax.random.key(0), X, O, TINY, chains=CHAINS, iterations=SWEEPS)
+        return fit(jax.random.key(0), X, O, PAPER, chains=CHAINS, iterations=SWEEPS)
 
 
 def test_chain_matches_enumerated_collapsed_posterior(tiny_fit):
@@ -45,8 +48,7 @@ def test_chain_matches_enumerated_collapsed_posterior(tiny_fit):
 def test_collapsed_sampler_matches_enumerated_collapsed_posterior():
     # C_t drawn with W, φ, π integrated out: the same stationary distribution
     with jax.debug_nans(True):
-        r = fit(jax.random.key(5), X, O, TINY, chains=CHAINS, iterations=SWEEPS,
-                sampler="collapsed")
+        r = fit(jax.random.key(5), X, O, COLLAPSED, chains=CHAINS, iterations=SWEEPS)
     _assert_matches_enumeration(r)
 
 
@@ -108,14 +110,14 @@ def test_degenerate_inputs_have_no_nan(tiny_fit):
     _no_nan(tiny_fit)  # TINY: L, K = 2 > N = 1 below
     with jax.debug_nans(True):
         # one datum with one word
-        _no_nan(fit(jax.random.key(1), jnp.array([[0.5, -1.0]]), jnp.ones((1, 1)), TINY,
+        _no_nan(fit(jax.random.key(1), jnp.array([[0.5, -1.0]]), jnp.ones((1, 1)), PAPER,
                     chains=2, iterations=3))
         # identical positions, an empty bag of words (same shapes as TINY: no new compile)
         x = jnp.ones((4, 2))
         o = O.at[1].set(0.0)
-        r = fit(jax.random.key(2), x, o, TINY, chains=CHAINS, iterations=SWEEPS)
+        r = fit(jax.random.key(2), x, o, PAPER, chains=CHAINS, iterations=SWEEPS)
         _no_nan(r)
-        r2 = fit(jax.random.key(2), x, o, TINY, chains=CHAINS, iterations=SWEEPS)
+        r2 = fit(jax.random.key(2), x, o, PAPER, chains=CHAINS, iterations=SWEEPS)
     assert np.array_equal(np.asarray(r.state.C), np.asarray(r2.state.C))
     assert np.array_equal(np.asarray(r.state.theta.mu), np.asarray(r2.state.theta.mu))
 
@@ -154,8 +156,8 @@ def test_resample_x_chain_matches_quadrature_of_the_position_posterior():
     h = Hyper(L=1, K=1, m0=(0.0,), kappa0=1.0, V0=((0.5,),), nu0=3.0)
     x_hat, s = np.array([[-0.3], [0.4]]), 0.5
     O1 = jnp.zeros((2, 1))
-    r = fit(jax.random.key(5), jnp.asarray(x_hat, jnp.float32), O1, h, chains=CHAINS,
-            iterations=30, resample_x=True, x_sd=s)
+    r = fit(jax.random.key(5), jnp.asarray(x_hat, jnp.float32), O1, PAPER._replace(hyper=h),
+            chains=CHAINS, iterations=30, resample_x=True, x_sd=s)
     xs = np.asarray(r.state.x, np.float64)[:, :, 0]
     nodes, weights = np.polynomial.hermite.hermgauss(60)
     g1, g2 = np.meshgrid(nodes, nodes, indexing="ij")
@@ -176,7 +178,7 @@ def test_resample_x_chain_matches_quadrature_of_the_position_posterior():
 
 def test_bad_x_sd_is_rejected():
     with pytest.raises(SpcoaError, match="x_sd"):
-        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, resample_x=True, x_sd=0.0)
+        fit(jax.random.key(0), X, O, PAPER, chains=2, iterations=1, resample_x=True, x_sd=0.0)
 
 
 def test_collapsed_pass_without_words_is_the_pass_over_empty_bags():

@@ -124,6 +124,26 @@ def test_a_prior_draw_float32_cannot_factorise_counts_for_nothing():
                                     xy))
 
 
+def test_draws_of_x_given_O_leave_out_a_sigma_float32_cannot_factorise():
+    # such a Σ_k with a weight of 0.3 % once put NaN particles into a floor trial's cloud at an
+    # utterance, and from there NaN into every particle: the draws and their density leave it
+    # out, as if its weight were 0
+    theta = _theta(1)
+    wild = jnp.array([[3e8, 3e8], [3e8, 3e8 + 1.0]], jnp.float32)
+    broken = theta._replace(Sigma=theta.Sigma.at[2].set(wild))
+    without = theta._replace(log_phi=theta.log_phi.at[:, 2].set(-jnp.inf))
+    O_t = jnp.array([1.0, 0.0, 2.0, 0.0, 1.0])
+    draw = jax.jit(likelihood.sample_x_given_O, static_argnames="n")
+    key = jax.random.key(3)
+    got = np.asarray(draw(key, broken, O_t, n=4000))
+    assert np.isfinite(got).all()
+    np.testing.assert_array_equal(got, np.asarray(draw(key, without, O_t, n=4000)))
+    xy = jnp.asarray(got[:5])
+    np.testing.assert_allclose(np.asarray(likelihood.log_p_x_given_O(broken, O_t, xy)),
+                               np.asarray(likelihood.log_p_x_given_O(without, O_t, xy)),
+                               rtol=1e-6)
+
+
 def test_mi_word_weights():
     i = jnp.array([0, 0, 1, 1, 2, 2])
     O = jnp.array([[1, 1, 0, 0], [1, 1, 0, 0], [0, 1, 1, 0], [0, 1, 1, 0], [0, 1, 1, 0],

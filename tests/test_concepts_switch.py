@@ -12,7 +12,7 @@ import pytest
 from scipy.special import gammaln
 
 from spcoa_jax.concepts.diagnostics import split_rhat
-from spcoa_jax.concepts.fit import fit
+from spcoa_jax.concepts.fit import ModelSpec, fit
 from spcoa_jax.concepts.hyper import Hyper, counts, factor_terms, log_joint_collapsed
 from spcoa_jax.concepts.hyperprior import (
     FIXED,
@@ -71,8 +71,9 @@ def _exact(prior):
 def switch_fit():
     """The switch model with hyper-priors on β0 and V0, traced: one compile for the tests below
     (the sweep is the switch sampler's and the hyper-priors' steps together)."""
-    return fit(jax.random.key(11), X, O, TINY, chains=CHAINS, iterations=SWEEPS, words="switch",
-               sampler="collapsed", prior=PRIOR, trace=True)
+    return fit(jax.random.key(11), X, O, ModelSpec(TINY, "switch", "collapsed", PRIOR,
+                                                    switch_start="coin"),
+               chains=CHAINS, iterations=SWEEPS, trace=True)
 
 
 @pytest.mark.slow
@@ -155,32 +156,35 @@ def test_token_model_mixes_concept_and_background_words(switch_fit):
 
 def test_switch_needs_whole_counts_and_the_collapsed_sampler():
     with pytest.raises(SpcoaError, match="collapsed"):
-        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="switch")
+        fit(jax.random.key(0), X, O, ModelSpec(TINY, "switch", "blocked"), chains=2,
+            iterations=1)
     with pytest.raises(SpcoaError, match="integer"):
-        fit(jax.random.key(0), X, O * 0.5, TINY, chains=2, iterations=1, words="switch",
-            sampler="collapsed")
+        fit(jax.random.key(0), X, O * 0.5, ModelSpec(TINY, "switch", "collapsed"), chains=2,
+            iterations=1)
     with pytest.raises(SpcoaError, match="β0"):
-        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="mi", prior=PRIOR)
+        fit(jax.random.key(0), X, O, ModelSpec(TINY, "mi", "blocked", PRIOR), chains=2,
+            iterations=1)
 
 
 def test_switch_starts():
     from spcoa_jax.concepts.fit import chain_starts
     from spcoa_jax.concepts.gibbs import BACKGROUND, COIN, RARE, Chain, init_state, sparse_words
     from spcoa_jax.concepts.switch import init_switches
-    words, chain = sparse_words(O, 3), Chain("collapsed", 3, repeat=4)
+    words, chain = sparse_words(O, 3), Chain("collapsed", 3, max_repeat=4)
     key = jax.random.key(4)
     background = init_state(key, X, O, TINY, None, chain, words, start=BACKGROUND)
     coin = init_state(key, X, O, TINY, None, chain, words, start=COIN)
-    assert np.all(np.asarray(background.s) == 0)
-    np.testing.assert_array_equal(coin.s, init_switches(jax.random.split(key)[1], words.count, 4))
+    assert np.all(np.asarray(background.switches) == 0)
+    np.testing.assert_array_equal(coin.switches,
+                                  init_switches(jax.random.split(key)[1], words.count, 4))
     np.testing.assert_array_equal(coin.C, background.C)          # only the switches differ
     assert np.asarray(chain_starts(5, "mixed")).tolist() == [0, 1, 0, 1, 0]
     assert np.all(chain_starts(3, "background") == BACKGROUND)
     assert np.all(chain_starts(3, "coin") == COIN)
     assert np.asarray(chain_starts(4, "rare")).tolist() == [RARE, COIN, RARE, COIN]
     with pytest.raises(SpcoaError, match="switch start"):
-        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, words="switch",
-            sampler="collapsed", switch_start="heads")
+        fit(jax.random.key(0), X, O, ModelSpec(TINY, "switch", switch_start="heads"), chains=2,
+            iterations=1)
 
 
 def test_rarest_word_start_puts_each_utterance_with_its_rarest_word():
@@ -223,9 +227,9 @@ def _template_grid():
 @pytest.fixture(scope="module")
 def template_fit():
     """The template model (G = 2) with hyper-priors on V0 and β_bg, from both starts."""
-    return fit(jax.random.key(12), X, O, TINY._replace(G=TEMPLATES), chains=CHAINS,
-               iterations=SWEEPS, words="templates", sampler="collapsed", prior=TPRIOR,
-               switch_start="rare")
+    return fit(jax.random.key(12), X, O, ModelSpec(TINY._replace(G=TEMPLATES), "templates",
+                                                    "collapsed", TPRIOR, switch_start="rare"),
+               chains=CHAINS, iterations=SWEEPS)
 
 
 @pytest.mark.slow

@@ -319,3 +319,26 @@ def test_development_trials_lie_apart_from_the_evaluation_trials():
     assert trial_range(dev) == range(1000, 1003)
     with pytest.raises(SpcoaError, match="experiment.first_trial"):
         cfg.with_value(c, "experiment.first_trial", -1)
+
+
+def test_library_config_and_command_share_one_default_model():
+    """fit's default ModelSpec is what ``spcoa learn`` and a config's [gibbs] fit by default;
+    the DPM beside it keeps the switch model's one background (dpm_spec)."""
+    import argparse
+
+    from spcoa_jax.cli import learn as learn_cli
+    from spcoa_jax.concepts.fit import ModelSpec
+    from spcoa_jax.concepts.hyper import Hyper
+    from spcoa_jax.experiments.learning import model_spec
+    from spcoa_jax.experiments.pipeline import spec_of
+
+    parser = argparse.ArgumentParser()
+    learn_cli.add_arguments(parser)
+    a = parser.parse_args(["--world", "room"])
+    command = model_spec(a.model, Hyper(), words=a.word_selection, sampler=a.sampler,
+                         hyper_prior=a.hyper_prior, split_merge=a.split_merge,
+                         switch_start=a.switch_start)
+    assert command == ModelSpec() == spec_of(cfg.Config(), "spcoa")
+    assert ModelSpec().prior.beta_bg is not None and ModelSpec().words == "templates"
+    dpm = spec_of(cfg.Config(), "dpm")
+    assert (dpm.words, dpm.positions, dpm.hyper.K, dpm.prior.V0) == ("switch", False, 1, None)

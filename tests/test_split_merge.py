@@ -10,9 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spcoa_jax.concepts.fit import fit
+from spcoa_jax.concepts.fit import ModelSpec, fit
 from spcoa_jax.concepts.gibbs import sparse_words
 from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
+from spcoa_jax.concepts.hyperprior import FIXED
 from spcoa_jax.concepts.split_merge import log_concept_joint, split_merge
 from spcoa_jax.errors import SpcoaError
 
@@ -85,14 +86,15 @@ def test_concept_joint_differs_from_the_collapsed_joint_by_a_function_of_i():
 @pytest.mark.slow
 def test_chains_with_split_merge_sample_the_posterior():
     lj, states, positions = _posterior()
-    r = fit(jax.random.key(8), X, O, TINY, chains=3000, iterations=20, sampler="collapsed",
-            split_merge=2)
+    r = fit(jax.random.key(8), X, O, ModelSpec(TINY, "all", "collapsed", FIXED, split_merge=2),
+            chains=3000, iterations=20)
     assert_chains_match(r.state.C, r.state.i, partition_posterior(lj, states, positions))
 
 
 def test_split_merge_needs_the_collapsed_sampler():
     with pytest.raises(SpcoaError, match="collapsed"):
-        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, split_merge=1)
+        fit(jax.random.key(0), X, O, ModelSpec(TINY, "all", "blocked", FIXED, split_merge=1),
+            chains=2, iterations=1)
     with pytest.raises(SpcoaError, match=">= 0"):
-        fit(jax.random.key(0), X, O, TINY, chains=2, iterations=1, sampler="collapsed",
-            split_merge=-1)
+        fit(jax.random.key(0), X, O, ModelSpec(TINY, "all", "collapsed", FIXED, split_merge=-1),
+            chains=2, iterations=1)

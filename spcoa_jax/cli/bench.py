@@ -59,7 +59,8 @@ def _gibbs_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sampler", default="blocked", choices=SAMPLERS,
                    help="how C_t is drawn (see spcoa_jax/concepts/gibbs.py)")
     p.add_argument("--words", default="all", choices=WORD_MODES,
-                   help="word model; 'switch' (the engine's default) needs --sampler collapsed")
+                   help="word model; 'templates' (the engine's default) and 'switch' need "
+                        "--sampler collapsed")
     p.add_argument("--hyper-prior", action="store_true",
                    help="draw β0 and V0 from their hyper-priors every sweep")
     p.add_argument("--trace", action="store_true",

@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 
-from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES
+from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES, ModelSpec
 from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.store import save_theta
@@ -54,19 +54,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--anneal", type=int, default=0, help="sweeps of word-likelihood annealing")
     parser.add_argument("--select", default="joint", choices=SELECTIONS)
-    parser.add_argument("--sampler", default="collapsed", choices=SAMPLERS,
+    default = ModelSpec()   # the library's model: one default for fit and the commands
+    parser.add_argument("--sampler", default=default.sampler, choices=SAMPLERS,
                         help="C_t collapsed over W, φ, π, or blocked given them (the paper)")
     parser.add_argument("--word-model", "--word-selection", dest="word_selection",
-                        default="templates", choices=WORD_MODES,
+                        default=default.words, choices=WORD_MODES,
                         help="'templates': each token a concept word or a word of the "
                              "utterance's sentence template; 'switch': one background for all; "
                              "'mi': words "
                              "weighted by mutual information with place; 'all': the paper's")
     parser.add_argument("--hyper-prior", action=argparse.BooleanOptionalAction, default=True,
                         help="draw β0 and V0 from their hyper-priors (default on)")
-    parser.add_argument("--split-merge", type=int, default=0, metavar="N",
+    parser.add_argument("--split-merge", type=int, default=default.split_merge, metavar="N",
                         help="split-merge proposals of whole concepts a sweep (collapsed sampler)")
-    parser.add_argument("--switch-start", default="rare", choices=SWITCH_STARTS,
+    parser.add_argument("--switch-start", default=default.switch_start, choices=SWITCH_STARTS,
                         help="the switch models' start: each token a fair coin, every token a "
                              "background word, half the chains each (mixed), or half from the "
                              "coin and half from the rarest words (rare)")

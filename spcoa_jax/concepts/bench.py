@@ -7,7 +7,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.fit import SWITCH_MODES, _fit_chains, chain_keys
+from spcoa_jax.concepts.fit import SWITCH_MODES, ModelSpec, _fit_chains, chain_keys
 from spcoa_jax.concepts.gibbs import X_SD
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, FIXED, HyperPrior
@@ -45,15 +45,14 @@ def gibbs_throughput(chains: int = 1000, N: int = 90, L: int = 50, K: int = 50, 
     prior = HyperPrior() if hyper_prior else FIXED
     if hyper_prior and words == "templates":   # as the commands' default model draws it
         prior = prior._replace(beta_bg=BETA_BG_GRID)
-    hyper = Hyper(L=L, K=K)
+    # every chain from the coin, as the benchmark always ran (the start costs nothing a sweep)
+    spec = ModelSpec(Hyper(L=L, K=K), words, sampler, prior, switch_start="coin")
     x, O = synthetic(jax.random.key(0), N, V)
     keys = chain_keys(jax.random.key(1), chains)
 
     def run_once():
-        jax.block_until_ready(_fit_chains(keys, x, O, None, hyper, iterations, 0,
-                                          resample_x, X_SD, sampler,
-                                          prior, words in SWITCH_MODES, trace,
-                                          templates=hyper.G if words == "templates" else 1))
+        jax.block_until_ready(_fit_chains(keys, x, O, None, spec, iterations, 0, resample_x,
+                                          X_SD, trace))
 
     t0 = time.perf_counter()
     run_once()

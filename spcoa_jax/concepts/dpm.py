@@ -7,25 +7,24 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from spcoa_jax.concepts.fit import FitResult, fit
-from spcoa_jax.concepts.hyper import Hyper
-from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
+from spcoa_jax.concepts.fit import FitResult, ModelSpec, fit
 
 
-def dpm_hyper(hyper: Hyper) -> Hyper:
-    """The same hyper-parameters with the position model reduced to one distribution."""
-    return hyper._replace(K=1)
+def dpm_spec(spec: ModelSpec = ModelSpec()) -> ModelSpec:
+    """The words-only DPM with ``spec``'s word model and priors: one position distribution,
+    positions not read (so no hyper-prior on V0). Without positions a concept and a sentence
+    template are interchangeable roles, and the template DPM's chains settle on concepts by
+    template (ARI_C ≈ 0 on CC4F and SIGVerseV2 at every stress point, docs/log.md 2026-12-25):
+    its ``"templates"`` is the switch model's one background; ``"mi"`` (weights from the
+    positions) is every word as heard."""
+    words = {"mi": "all", "templates": "switch"}.get(spec.words, spec.words)
+    return spec._replace(hyper=spec.hyper._replace(K=1), words=words, positions=False,
+                         prior=spec.prior._replace(V0=None, beta_bg=None))
 
 
-def fit_dpm(key, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
-            select: str = "joint", sampler: str = "blocked", words: str = "all",
-            prior: HyperPrior = FIXED, trace: bool = False, split_merge: int = 0,
-            switch_start: str = "coin") -> FitResult:
-    """Fit the DPM of unigrams to bags of words O [N, V]; positions play no part (so neither
-    does a hyper-prior on V0). ``words`` and ``prior`` as in :func:`fit`: the DPM can have the
-    same word model as SpCoA, so that SpCoA − DPM measures what the positions add."""
+def fit_dpm(key, O, spec: ModelSpec = ModelSpec(), **fit_options) -> FitResult:
+    """Fit the DPM of unigrams (:func:`dpm_spec` of ``spec``) to bags of words O [N, V];
+    ``fit_options`` as in :func:`~spcoa_jax.concepts.fit.fit`. The DPM has the same word model
+    as SpCoA, so that SpCoA − DPM measures what the positions add."""
     O = jnp.asarray(O, jnp.float32)
-    x = jnp.zeros((O.shape[0], 2), jnp.float32)
-    return fit(key, x, O, dpm_hyper(hyper), chains=chains, iterations=iterations, select=select,
-               sampler=sampler, words=words, prior=prior._replace(V0=None), trace=trace,
-               split_merge=split_merge, switch_start=switch_start)
+    return fit(key, None, O, dpm_spec(spec), **fit_options)

@@ -25,7 +25,7 @@ from spcoa_jax.concepts.gibbs import (
     words_bucket,
 )
 from spcoa_jax.concepts.hyper import Hyper
-from spcoa_jax.concepts.hyperprior import FIXED, HyperPrior
+from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, FIXED, HyperPrior
 from spcoa_jax.concepts.likelihood import log_likelihood
 from spcoa_jax.concepts.switch import max_repeat
 from spcoa_jax.concepts.words import mi_word_weights
@@ -36,6 +36,24 @@ SELECTIONS = ("joint", "likelihood", "mi")
 WORD_MODES = ("all", "mi", "switch", "templates")
 SWITCH_MODES = ("switch", "templates")
 """The word models with a switch per token (:mod:`~spcoa_jax.concepts.switch`)."""
+
+
+class ModelSpec(NamedTuple):
+    """What the chains fit (static): the hyper-parameters, the word model (``WORD_MODES``),
+    how C_t is drawn (``gibbs.SAMPLERS``), the hyper-priors, split–merge proposals a sweep, the
+    switches' start (``gibbs.SWITCH_STARTS``), and whether positions take part (False: the
+    words-only DPM, :func:`~spcoa_jax.concepts.dpm.dpm_spec`). The defaults are the commands'
+    model (``spcoa learn``, ``spcoa run``): the template word model, the collapsed sampler, β0,
+    V0 and β_bg on their hyper-priors, half the chains from the rarest words (chosen on CC4F
+    with its positions moved: docs/log.md, 2026-12-25)."""
+
+    hyper: Hyper = Hyper()
+    words: str = "templates"
+    sampler: str = "collapsed"
+    prior: HyperPrior = HyperPrior(beta_bg=BETA_BG_GRID)
+    positions: bool = True
+    split_merge: int = 0
+    switch_start: str = "rare"
 
 
 class FitResult(NamedTuple):
@@ -83,7 +101,7 @@ def _chain(key, start, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal
     """One chain's final state, its three selection scores, and its trace (or None)."""
     s, trace = run_chain(key, x, O, hyper, iterations, anneal, resample_x, x_sd, word_mask, chain,
                          start)
-    words = sparse_words(O, chain.words_per_utterance) if chain.repeat else None
+    words = sparse_words(O, chain.words_per_utterance) if chain.switched else None
     lj = log_joint_state(s, O, hyper, word_mask, chain, words)
     if resample_x:
         lj = lj + log_position_prior(s.x, x, x_sd)
@@ -91,18 +109,23 @@ def _chain(key, start, x, O, word_mask, *, hyper: Hyper, iterations: int, anneal
             word_concept_mutual_information(O, s.C, hyper.L), trace)
 
 
-def _fit_chains(keys, x, O, word_mask, hyper: Hyper, iterations: int, anneal: int,
-                resample_x: bool, x_sd: float, sampler: str, prior: HyperPrior = FIXED,
-                switch: bool = False, trace: bool = False, split_merge: int = 0,
-                switch_start: str = "coin", templates: int = 1):
+def chain_of(spec: ModelSpec, O, trace: bool = False) -> Chain:
+    """The static :class:`~spcoa_jax.concepts.gibbs.Chain` that runs ``spec`` on counts O (its
+    shape buckets read from O)."""
+    collapsed, switched = spec.sampler == "collapsed", spec.words in SWITCH_MODES
+    return Chain(spec.sampler, words_bucket(O) if collapsed else 0, spec.prior,
+                 max_repeat(O) if switched else 0,
+                 count_bucket(O) if spec.prior != FIXED else 0, trace, spec.split_merge,
+                 spec.hyper.G if spec.words == "templates" else 1)
+
+
+def _fit_chains(keys, x, O, word_mask, spec: ModelSpec, iterations: int, anneal: int,
+                resample_x: bool, x_sd: float, trace: bool = False):
     """:func:`_chain` for every key, spread over the devices."""
-    chain = Chain(sampler, words_bucket(O) if sampler == "collapsed" else 0, prior,
-                  max_repeat(O) if switch else 0,
-                  count_bucket(O) if prior != FIXED else 0, trace, split_merge, templates)
-    return run_rows(_chain, keys, chain_starts(keys.shape[0], switch_start),
+    return run_rows(_chain, keys, chain_starts(keys.shape[0], spec.switch_start),
                     chunk=min(keys.shape[0], CHAIN_CHUNK), shared=(x, O, word_mask),
-                    hyper=hyper, iterations=iterations, anneal=anneal, resample_x=resample_x,
-                    x_sd=x_sd, chain=chain)
+                    hyper=spec.hyper, iterations=iterations, anneal=anneal,
+                    resample_x=resample_x, x_sd=x_sd, chain=chain_of(spec, O, trace))
 
 
 def chain_starts(chains: int, switch_start: str):
@@ -128,28 +151,26 @@ def chain_keys(key, chains: int):
     return jax.vmap(lambda c: jax.random.fold_in(key, c))(jnp.arange(chains))
 
 
-def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 100,
-        anneal: int = 0, select: str = "joint", words: str = "all", resample_x: bool = False,
-        x_sd: float = X_SD, sampler: str = "blocked", prior: HyperPrior = FIXED,
-        trace: bool = False, split_merge: int = 0,
-        switch_start: str = "coin") -> FitResult:
-    """Run ``chains`` independent chains of ``iterations`` sweeps on positions x [N, D] and bags
-    of words O [N, V]; select by the collapsed joint (default), Θ's likelihood, or word–concept
-    mutual information. ``sampler`` draws C_t ``"collapsed"`` (W, φ, π integrated out) or
-    ``"blocked"`` (eq. 13 as in the paper); see :mod:`~spcoa_jax.concepts.gibbs`.
+def fit(key, x, O, spec: ModelSpec = ModelSpec(), *, chains: int = 64, iterations: int = 100,
+        anneal: int = 0, select: str = "joint", resample_x: bool = False, x_sd: float = X_SD,
+        trace: bool = False) -> FitResult:
+    """Run ``chains`` independent chains of ``iterations`` sweeps of the model ``spec`` on
+    positions x [N, D] and bags of words O [N, V]; select by the collapsed joint (default), Θ's
+    likelihood, or word–concept mutual information. ``spec.sampler`` draws C_t
+    ``"collapsed"`` (W, φ, π integrated out) or ``"blocked"`` (eq. 13 as in the paper); see
+    :mod:`~spcoa_jax.concepts.gibbs`. Without ``spec.positions`` x is not read (the DPM).
 
-    ``words="switch"`` is the background-switch word model (:mod:`~spcoa_jax.concepts.switch`;
-    collapsed sampler, whole counts), ``words="templates"`` the same with its background a
-    mixture of ``hyper.G`` sentence templates. ``prior`` puts hyper-priors on β0, V0, α, γ
-    (:mod:`~spcoa_jax.concepts.hyperprior`; the default, ``FIXED``, keeps ``hyper``'s values),
+    ``spec.words``: ``"templates"`` (the default) is the background-switch word model
+    (:mod:`~spcoa_jax.concepts.switch`; collapsed sampler, whole counts) with its background a
+    mixture of ``hyper.G`` sentence templates, ``"switch"`` the same with one background,
+    ``"all"`` the paper's (every word a concept word). ``spec.prior`` puts hyper-priors on β0,
+    V0, α, γ, β_bg (:mod:`~spcoa_jax.concepts.hyperprior`; ``FIXED`` keeps ``hyper``'s values),
     and the chains are then scored with them averaged over their grids. ``trace`` records each
     chain's log joint and number of concepts after every sweep (``FitResult.trace``).
-    ``split_merge`` adds that many split–merge proposals of whole concepts to every sweep
-    (collapsed sampler; :mod:`~spcoa_jax.concepts.split_merge`). ``switch_start``: where the
-    switch model's chains start: each token's switch a fair coin (``"coin"``), every token a
-    background word (``"background"``), or ``"mixed"``, the odd chains from the coin and the
-    even ones from the background, the joint selecting among both
-    (:func:`~spcoa_jax.concepts.gibbs.init_state`).
+    ``spec.split_merge`` adds that many split–merge proposals of whole concepts to every sweep
+    (collapsed sampler; :mod:`~spcoa_jax.concepts.split_merge`). ``spec.switch_start``: where
+    the switch models' chains start (:func:`chain_starts`,
+    :func:`~spcoa_jax.concepts.gibbs.init_state`).
 
     ``words="mi"`` first fits the positions alone (same chains and hyper-parameters), weights
     each word by its mutual information with the selected chain's position clusters
@@ -165,47 +186,29 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     mass in W, no term in the scores), so the model is that of the V discovered words, and
     the result's log W and word weights are cut back to them.
     """
-    if select not in SELECTIONS:
-        raise SpcoaError(f"unknown chain selection {select!r}; expected one of {SELECTIONS}",
-                         key="select")
-    if sampler not in SAMPLERS:
-        raise SpcoaError(f"unknown sampler {sampler!r}; expected one of {SAMPLERS}",
-                         key="sampler")
-    if split_merge and sampler != "collapsed":
-        raise SpcoaError("split-merge moves need sampler 'collapsed' (they score concepts with "
-                         f"Θ integrated out), got {sampler!r}", key="split_merge")
-    if switch_start not in SWITCH_STARTS:
-        raise SpcoaError(f"unknown switch start {switch_start!r}; expected one of "
-                         f"{SWITCH_STARTS}", key="switch_start")
-    if split_merge < 0:
-        raise SpcoaError(f"split_merge must be >= 0 proposals a sweep, got {split_merge}",
-                         key="split_merge")
-    if words not in WORD_MODES:
-        raise SpcoaError(f"unknown word mode {words!r}; expected one of {WORD_MODES}", key="words")
-    x = jnp.asarray(x, jnp.float32)
+    _check_spec(spec, select)
     O = jnp.asarray(O, jnp.float32)
+    x = (jnp.asarray(x, jnp.float32) if spec.positions
+         else jnp.zeros((O.shape[0], 2), jnp.float32))
     if not x_sd > 0:
         raise SpcoaError(f"x_sd must be > 0 metres, got {x_sd}", key="x_sd")
     x_sd = float(x_sd)
     if x.ndim != 2 or O.ndim != 2 or x.shape[0] != O.shape[0] or x.shape[0] == 0:
         raise SpcoaError(f"expected x [N, D] and O [N, V] with the same N >= 1, got "
                          f"{x.shape} and {O.shape}", key="x/O")
-    _check_word_model(O, words, sampler, prior)
+    _check_word_model(O, spec)
     V = O.shape[1]
     O = jnp.pad(O, ((0, 0), (0, vocabulary_bucket(V) - V)))
     in_vocabulary = jnp.arange(O.shape[1]) < V
     weights = jnp.ones(O.shape[1], jnp.float32)
-    if words == "mi":
+    if spec.words == "mi":
         key, k_positions = jax.random.split(key)
         place = _fit_chains(chain_keys(k_positions, chains), x, jnp.zeros_like(O), in_vocabulary,
-                            hyper, iterations, anneal, resample_x, x_sd, sampler, prior,
-                            split_merge=split_merge)
-        weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], hyper.K)
+                            spec, iterations, anneal, resample_x, x_sd)
+        weights = mi_word_weights(O, place[0].i[jnp.argmax(place[1])], spec.hyper.K)
     state, lj, ll, mi, traced = _fit_chains(chain_keys(key, chains), x, O * weights,
-                                            in_vocabulary, hyper, iterations, anneal, resample_x,
-                                            x_sd, sampler, prior, words in SWITCH_MODES, trace,
-                                            split_merge, switch_start,
-                                            hyper.G if words == "templates" else 1)
+                                            in_vocabulary, spec, iterations, anneal, resample_x,
+                                            x_sd, trace)
     score = {"joint": lj, "likelihood": ll, "mi": mi}[select]
     theta = state.theta
     theta = theta._replace(log_W=theta.log_W[..., :V],
@@ -214,7 +217,25 @@ def fit(key, x, O, hyper: Hyper = Hyper(), chains: int = 64, iterations: int = 1
     return FitResult(state, lj, ll, mi, int(jnp.argmax(score)), weights[:V], traced)
 
 
-def _check_word_model(O, words: str, sampler: str, prior: HyperPrior) -> None:
+def _check_spec(spec: ModelSpec, select: str) -> None:
+    """A clear error for a choice outside the model's (each names the setting's key)."""
+    for value, choices, key, what in ((select, SELECTIONS, "select", "chain selection"),
+                                      (spec.sampler, SAMPLERS, "sampler", "sampler"),
+                                      (spec.switch_start, SWITCH_STARTS, "switch_start",
+                                       "switch start"),
+                                      (spec.words, WORD_MODES, "words", "word mode")):
+        if value not in choices:
+            raise SpcoaError(f"unknown {what} {value!r}; expected one of {choices}", key=key)
+    if spec.split_merge and spec.sampler != "collapsed":
+        raise SpcoaError("split-merge moves need sampler 'collapsed' (they score concepts with "
+                         f"Θ integrated out), got {spec.sampler!r}", key="split_merge")
+    if spec.split_merge < 0:
+        raise SpcoaError(f"split_merge must be >= 0 proposals a sweep, got {spec.split_merge}",
+                         key="split_merge")
+
+
+def _check_word_model(O, spec: ModelSpec) -> None:
+    words, sampler, prior = spec.words, spec.sampler, spec.prior
     whole = bool(jnp.all(O == jnp.round(O)))
     if words in SWITCH_MODES and sampler != "collapsed":
         raise SpcoaError(f"the {words!r} word model needs sampler 'collapsed' (its switches are "

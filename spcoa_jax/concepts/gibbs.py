@@ -28,9 +28,15 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from kernels.samplers import categorical, gaussian_information, tiny_matmul, tiny_matvec, uniforms
-from kernels.special import lgamma_positive
-from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta, counts, sample_theta
+from kernels.samplers import categorical, gaussian_information, gumbels, tiny_matmul, tiny_matvec
+from spcoa_jax.concepts.hyper import (
+    ABSENT_LOG_W,
+    Hyper,
+    Theta,
+    counts,
+    log_concept_predictive,
+    sample_theta,
+)
 from spcoa_jax.concepts.hyperprior import (
     FIXED,
     HyperPrior,
@@ -58,6 +64,11 @@ BACKGROUND, COIN, RARE = 0, 1, 2
 """Codes of a chain's start (:func:`init_state`)."""
 X_SD = 0.1
 """Default sd (m) of eq. 21's prior N(x_t | x̂_t, x_sd² I) around the estimated positions."""
+# fold_in numbers of the draws added after a key's split, apart from the split's own keys, so
+# that adding them left the other draws as they were
+TEMPLATES_KEY = 1    # init_state: the templates g_t, beside the switches' key
+SPLIT_MERGE_KEY = 4  # sweep: the split-merge moves, beside the sweep's four keys
+BACKGROUND_KEY = 1   # run_chain: W0 and λ, beside the final W's key
 
 
 class GibbsState(NamedTuple):
@@ -68,8 +79,8 @@ class GibbsState(NamedTuple):
     theta: Theta
     x: jax.Array          # [N, D] positions x_t: the teaching positions, or eq. 21's last draw
     precision: jax.Array  # [K, D, D] upper-triangular M_k, Σ_k⁻¹ = M_k M_kᵀ, drawn with theta
-    s: jax.Array | None   # [N, J] concept tokens of O_t's j-th word (switch model; else None)
-    h: HyperValues        # the hyper-parameters the chain holds (drawn under a HyperPrior)
+    switches: jax.Array | None  # [N, J] concept tokens of O_t's j-th word (switch model; else None)
+    hyper_values: HyperValues   # the hyper-parameters the chain holds (drawn under a HyperPrior)
     template: jax.Array | None = None  # [N] sentence template g_t (switch model; else None)
 
 
@@ -128,24 +139,20 @@ def collapsed_concepts(key, C, i, O, words: SparseWords, hyper: Hyper, word_powe
     V = O.shape[1] if word_mask is None else jnp.sum(word_mask)
     oc = jax.nn.one_hot(C, L, dtype=jnp.float32)
     tokens = jnp.sum(words.count, axis=1)
-    gumbel = -jnp.log(-jnp.log(uniforms(key, (N, L))))
+    gumbel = gumbels(key, (N, L))
 
     def _step(carry, t):
         C, n_l, n_kl, n_vl, n_lw = carry   # n_lw [L]: word tokens per concept, Σ_v n_vl
         k, c_old = i[t], C[t]
         old = jax.nn.one_hot(c_old, L, dtype=jnp.float32)
         n_l, n_lw = n_l - old, n_lw - tokens[t] * old
-        logits = (jnp.log(n_l + hyper.gamma / L) + jnp.log(n_kl[k] - old + hyper.alpha / K)
-                  - jnp.log(n_l + hyper.alpha))
+        rows = None
         if J:
             idx, cnt = words.index[t], words.count[t][:, None]
             rows = jnp.stack([jax.lax.dynamic_index_in_dim(n_vl, idx[j], keepdims=False)
                               for j in range(J)]) - cnt * old                # [J, L]
-            a = jnp.maximum(rows, 0.0) + hyper.beta0
-            A = jnp.maximum(n_lw, 0.0) + V * hyper.beta0
-            logits = logits + word_power * (
-                jnp.sum(lgamma_positive(a + cnt) - lgamma_positive(a), axis=0)
-                + lgamma_positive(A) - lgamma_positive(A + tokens[t]))
+        logits = log_concept_predictive(hyper, n_l, n_kl[k] - old, rows, n_lw,
+                                        words.count[t], tokens[t], V, word_power)
         c_new = jnp.argmax(logits + gumbel[t]).astype(C.dtype)
         new = jax.nn.one_hot(c_new, L, dtype=jnp.float32)
         if J:
@@ -168,10 +175,12 @@ def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask, w
 
 class Chain(NamedTuple):
     """What a chain runs with besides the data (static): how C_t is drawn, the word model, the
-    hyper-priors. ``repeat`` > 0 selects the background-switch word model
-    (:mod:`~spcoa_jax.concepts.switch`; the collapsed sampler only), with that many tokens of
-    one word in one utterance at most; ``max_count`` bounds every count (the hyper-priors'
-    histograms); ``trace`` records every sweep's :class:`Trace`; ``split_merge`` > 0 adds that
+    hyper-priors (built from a :class:`~spcoa_jax.concepts.fit.ModelSpec` by
+    :func:`~spcoa_jax.concepts.fit.chain_of`). ``max_repeat`` > 0 selects the background-switch
+    word model (:mod:`~spcoa_jax.concepts.switch`; the collapsed sampler only,
+    :attr:`switched`), with that many tokens of one word in one utterance at most;
+    ``max_count`` bounds every count (the hyper-priors' histograms); ``trace`` records every
+    sweep's :class:`Trace`; ``split_merge`` > 0 adds that
     many split–merge proposals of whole concepts after each sweep's C_t (collapsed sampler
     only, :mod:`~spcoa_jax.concepts.split_merge`); ``templates``: the switch model's background
     as a mixture of that many sentence templates (1: one background;
@@ -180,11 +189,16 @@ class Chain(NamedTuple):
     sampler: str = "blocked"
     words_per_utterance: int = 8
     prior: HyperPrior = FIXED
-    repeat: int = 0
+    max_repeat: int = 0
     max_count: int = 0
     trace: bool = False
     split_merge: int = 0
     templates: int = 1
+
+    @property
+    def switched(self) -> bool:
+        """Whether the chain runs the background-switch word model (a switch per token)."""
+        return self.max_repeat > 0
 
 
 class Trace(NamedTuple):
@@ -199,10 +213,10 @@ def log_joint_state(state: GibbsState, O, hyper: Hyper, word_mask=None, chain: C
                     words: SparseWords | None = None):
     """log p(x, O, C, i (, s) | h) of the state's indices with Θ integrated out, each hyper-
     parameter of ``chain.prior`` averaged over its grid: the score chains are selected by."""
-    concept = _concept_table(O, words, state.s)
+    concept = _concept_table(O, words, state.switches)
     lj = log_joint_marginal(state.x, concept, state.C, state.i, hyper, chain.prior, word_mask,
                             chain.max_count)
-    if chain.repeat:  # what the background, its templates and the switches add
+    if chain.switched:  # what the background, its templates and the switches add
         lj = lj + log_switch_evidence(O, concept, hyper, word_mask, state.template,
                                       chain.templates, chain.prior.beta_bg, chain.max_count)
     return lj
@@ -267,10 +281,10 @@ def init_state(key, x, O, hyper: Hyper, word_mask=None, chain: Chain = Chain(),
     N = x.shape[0]
     C = jax.random.randint(k_C, (N,), 0, hyper.L, dtype=jnp.int32)
     s = g = None
-    if chain.repeat:
-        s = jnp.where(start == COIN, init_switches(k_s, words.count, chain.repeat),
+    if chain.switched:
+        s = jnp.where(start == COIN, init_switches(k_s, words.count, chain.max_repeat),
                       jnp.zeros_like(words.count))
-        g = init_templates(jax.random.fold_in(k_s, 1), N, chain.templates)
+        g = init_templates(jax.random.fold_in(k_s, TEMPLATES_KEY), N, chain.templates)
         C_rare, s_rare = rarest_word_start(words.index, words.count, O.shape[1], hyper.L)
         C, s = jnp.where(start == RARE, C_rare, C), jnp.where(start == RARE, s_rare, s)
     theta, M = indifferent_theta(hyper.L, hyper.K, O.shape[1], x.shape[1], word_mask)
@@ -288,25 +302,26 @@ def sweep(key, state: GibbsState, x, O, hyper: Hyper, word_power=1.0, resample_x
     (eq. 13). Under ``chain.prior`` the hyper-parameters are drawn given the new indices, just
     before Θ (:func:`~spcoa_jax.concepts.hyperprior.sample_hyper`)."""
     k_i, k_C, k_theta, k_x = jax.random.split(key, 4)
-    h = hyper_at(hyper, state.h, chain.prior)
-    theta, s, g = state.theta, state.s, state.template
+    h = hyper_at(hyper, state.hyper_values, chain.prior)
+    theta, s, g = state.theta, state.switches, state.template
     # eq. 12: i_t ∝ N(x_t | μ_k, Σ_k) φ_{C_t, k}
     i = categorical(k_i, log_gaussian_precision(theta.mu, state.precision, state.x)
                     + theta.log_phi[state.C])
     if words is None:  # eq. 13: C_t ∝ Mult(O_t | W_l) φ_{l, i_t} π_l
         C = categorical(k_C, word_power * (O @ theta.log_W.T) + theta.log_phi[:, i].T
                         + theta.log_pi)
-    elif chain.repeat:
+    elif chain.switched:
         V = O.shape[1] if word_mask is None else jnp.sum(word_mask)
         C, s, g = switch_concepts(k_C, state.C, i, s, g, words.index, words.count, O.shape[1],
-                                  V, h, chain.repeat, chain.templates, word_power)
+                                  V, h, chain.max_repeat, chain.templates, word_power)
     else:
         C = collapsed_concepts(k_C, state.C, i, O, words, h, word_power, word_mask)
     if words is not None and chain.split_merge and C.shape[0] > 1:
         concept_count = words.count if s is None else s   # the switch model: concept tokens
-        C = _split_merge_moves(jax.random.fold_in(key, 4), C, i, words.index, concept_count,
-                               O.shape[1], h, chain.split_merge, word_power, word_mask)
-    values = state.h
+        C = _split_merge_moves(jax.random.fold_in(key, SPLIT_MERGE_KEY), C, i, words.index,
+                               concept_count, O.shape[1], h, chain.split_merge, word_power,
+                               word_mask)
+    values = state.hyper_values
     c = counts(state.x, _concept_table(O, words, s), C, i, hyper.L, hyper.K)
     if chain.prior != FIXED:
         k_theta, k_h = jax.random.split(k_theta)
@@ -351,14 +366,14 @@ def run_chain(key, x, O, hyper: Hyper, iterations: int, anneal: int = 0,
     state, trace = jax.lax.scan(_step, state, jnp.arange(iterations))
     if chain.sampler == "collapsed":  # its sweeps leave W as drawn at the start: draw it given C, i
         k_W = jax.random.fold_in(k_run, iterations)
-        h = hyper_at(hyper, state.h, chain.prior)
-        concept = _concept_table(O, words, state.s)
+        h = hyper_at(hyper, state.hyper_values, chain.prior)
+        concept = _concept_table(O, words, state.switches)
         theta, M = _theta_given_indices(k_W, state.x, concept, state.C, state.i, h, power[-1],
                                         word_mask)
-        if chain.repeat:
-            log_W0, log_lambda = sample_background(jax.random.fold_in(k_W, 1), O, concept, h,
-                                                   True if word_mask is None else word_mask,
-                                                   state.template, chain.templates)
+        if chain.switched:
+            log_W0, log_lambda = sample_background(
+                jax.random.fold_in(k_W, BACKGROUND_KEY), O, concept, h,
+                True if word_mask is None else word_mask, state.template, chain.templates)
             theta = theta._replace(log_W0=log_W0, log_lambda=log_lambda)
         state = state._replace(theta=theta, precision=M)
     return state, trace

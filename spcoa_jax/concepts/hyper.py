@@ -19,6 +19,7 @@ from kernels.samplers import (
     tiny_matmul,
     tiny_matvec,
 )
+from kernels.special import lgamma_positive
 
 
 class Hyper(NamedTuple):
@@ -112,6 +113,31 @@ def log_dirichlet_multinomial(n, a, mask=None):
         a = jnp.where(mask, a, 0.0)
         terms = jnp.where(mask, terms, 0.0)
     return (gammaln(a.sum(-1)) - gammaln(a.sum(-1) + n.sum(-1)) + jnp.sum(terms, axis=-1))
+
+
+def log_concept_predictive(hyper: Hyper, n_l, n_lk, rows=None, n_lw=None, count=None,
+                           tokens=None, V=None, word_power=1.0):
+    """[L'] log p(C_t = l | C_{-t}, i, O_t) up to a constant, W, φ and π integrated out, from the
+    candidates' counts without datum t: n_l data, n_lk of them at t's position distribution,
+    rows [J, L'] of t's J words, n_lw word tokens; ``count`` [J] t's tokens of its words
+    (``tokens`` their sum) over a vocabulary of V:
+
+        (n_l + γ/L) · (n_lk + α/K) / (n_l + α) · DirMult(count | rows + β0)
+
+    the word term raised to ``word_power`` and left out with ``rows=None``. One formula for the
+    collapsed sampler's step, the switch model's (concept tokens) and split–merge's allocation
+    between two groups (L' = 2)."""
+    L, K = hyper.L, hyper.K
+    logits = (jnp.log(n_l + hyper.gamma / L) + jnp.log(n_lk + hyper.alpha / K)
+              - jnp.log(n_l + hyper.alpha))
+    if rows is None:
+        return logits
+    a = jnp.maximum(rows, 0.0) + hyper.beta0
+    A = jnp.maximum(n_lw, 0.0) + V * hyper.beta0
+    cnt = count[:, None]
+    return logits + word_power * (
+        jnp.sum(lgamma_positive(a + cnt) - lgamma_positive(a), axis=0)
+        + lgamma_positive(A) - lgamma_positive(A + tokens))
 
 
 def log_niw_evidence(c: Counts, hyper: Hyper):

@@ -139,6 +139,11 @@ def _grid_evidence(c: Counts, hyper: Hyper, prior: HyperPrior, word_mask, max_co
     return out
 
 
+BETA_BG_KEY = 4
+"""β_bg's key in :func:`sample_hyper`: folded in apart from the first four's split, so they
+draw as they did before β_bg had a hyper-prior."""
+
+
 def sample_hyper(key, c: Counts, hyper: Hyper, values: HyperValues, prior: HyperPrior,
                  word_mask, max_count: int, background=None) -> HyperValues:
     """Each hyper-parameter of ``prior`` drawn from its conditional given the counts (Θ
@@ -146,7 +151,7 @@ def sample_hyper(key, c: Counts, hyper: Hyper, values: HyperValues, prior: Hyper
     the switch model's ``background`` table [G, V] (β_bg's factor)."""
     evidence = _grid_evidence(c, hyper, prior, word_mask, max_count, background)
     keys = dict(zip(HyperValues._fields, jax.random.split(key, 4)))
-    keys["beta_bg"] = jax.random.fold_in(key, 4)   # apart, so the first four draw as before
+    keys["beta_bg"] = jax.random.fold_in(key, BETA_BG_KEY)
     drawn = {name: sample_on_grid(keys[name], lw, getattr(prior, name))
              for name, lw in evidence.items()}
     if "V0" in drawn:

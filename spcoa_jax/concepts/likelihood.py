@@ -84,19 +84,28 @@ def log_index_weights(theta: Theta, O_t):
     return logsumexp(per_concept, axis=0)
 
 
+def _drawable_weights(theta: Theta, O_t):
+    """(log a [K], chol [K, D, D]): :func:`log_index_weights` with −inf for a Σ_k that float32
+    cannot factorise (as :func:`log_gaussian` scores it), and the Cholesky factors."""
+    chol = jnp.linalg.cholesky(theta.Sigma)
+    factorised = jnp.all(jnp.isfinite(chol), axis=(-2, -1))
+    return jnp.where(factorised, log_index_weights(theta, O_t), -jnp.inf), chol
+
+
 def sample_x_given_O(key, theta: Theta, O_t, n: int):
     """[n, D] positions drawn from p(x | O_t, Θ) ∝ p(O_t, x | Θ): the Gaussian mixture of eq. 23
-    with weights :func:`log_index_weights` (where a robot that hears O_t may be)."""
+    with weights :func:`log_index_weights` (where a robot that hears O_t may be). A component
+    whose Σ_k float32 cannot factorise (an empty distribution's heavy-tailed prior draw) is
+    left out: its factor is NaN, and one draw from it made a floor trial's whole cloud NaN."""
     k_index, k_normal = jax.random.split(key)
     # inverse CDF of the K weights shared by all n draws: n binary searches, where a Gumbel
     # draw per (draw, component) would cost n·K logarithms at every MCL step
-    log_a = log_index_weights(theta, O_t)
+    log_a, chol = _drawable_weights(theta, O_t)
     cdf = jnp.cumsum(jnp.exp(log_a - jnp.max(log_a)))
     t = jax.random.uniform(k_index, (n,), cdf.dtype) * cdf[-1]
     # kept below the total, so a component of weight 0 (a flat step of the CDF) is never drawn
     t = jnp.minimum(t, jnp.nextafter(cdf[-1], jnp.zeros_like(cdf[-1])))
     i = jnp.searchsorted(cdf, t, side="right")
-    chol = jnp.linalg.cholesky(theta.Sigma)                                    # [K, D, D]
     eps = jax.random.normal(k_normal, (n, theta.mu.shape[-1]), theta.mu.dtype)
     return theta.mu[i] + jnp.einsum("nij,nj->ni", chol[i], eps)
 
@@ -104,8 +113,8 @@ def sample_x_given_O(key, theta: Theta, O_t, n: int):
 def log_p_x_given_O(theta: Theta, O_t, xy):
     """[M] log p(x_m | O_t, Θ): the density that :func:`sample_x_given_O` draws from, the
     mixture Σ_k a_k N(x | μ_k, Σ_k) / Σ_k a_k with a = :func:`log_index_weights` (what an
-    importance weight of its draws divides by)."""
-    log_a = log_index_weights(theta, O_t)
+    importance weight of its draws divides by; without the components it cannot draw)."""
+    log_a, _ = _drawable_weights(theta, O_t)
     return logsumexp(log_gaussian(theta, xy) + log_a, axis=-1) - logsumexp(log_a)
 
 

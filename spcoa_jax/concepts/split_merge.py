@@ -27,9 +27,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from kernels.samplers import uniforms
-from kernels.special import lgamma_positive
-from spcoa_jax.concepts.hyper import Hyper, concept_terms
+from kernels.samplers import gumbel_of, uniforms
+from spcoa_jax.concepts.hyper import Hyper, concept_terms, log_concept_predictive
 
 
 def log_concept_joint(C, i, index, count, V_table: int, hyper: Hyper, word_mask=None,
@@ -48,11 +47,11 @@ def _allocate(key, i, index, count, V_table: int, V, hyper: Hyper, members, anch
     """Sequential allocation of ``members`` [N] (bool, anchors excluded) to groups 0 / 1, the
     anchors (t1, t2) seeding them. Drawn from the groups' collapsed predictives, or, where
     ``forced``, set to ``given`` [N]; returns (group [N], log q of the allocation)."""
-    L, K = hyper.L, hyper.K
+    K = hyper.K
     N, J = index.shape
     u = uniforms(key, (N, 3))          # one sampler call: the order and the N draws
     order = jnp.argsort(u[:, 0])
-    gumbel = -jnp.log(-jnp.log(u[:, 1:]))
+    gumbel = gumbel_of(u[:, 1:])
     t1, t2 = anchors
     tokens = jnp.sum(count, axis=1)
     seeds = jnp.stack([t1, t2])
@@ -67,12 +66,8 @@ def _allocate(key, i, index, count, V_table: int, V, hyper: Hyper, members, anch
         rows = jnp.stack([jax.lax.dynamic_index_in_dim(n_v, index[t, j], keepdims=False)
                           for j in range(J)])                                # [J, 2]
         cnt = count[t][:, None]
-        a = rows + hyper.beta0
-        A = n_w + V * hyper.beta0
-        logits = (jnp.log(n + hyper.gamma / L) + jnp.log(n_k[:, i[t]] + hyper.alpha / K)
-                  - jnp.log(n + hyper.alpha)
-                  + word_power * (jnp.sum(lgamma_positive(a + cnt) - lgamma_positive(a), axis=0)
-                                  + lgamma_positive(A) - lgamma_positive(A + tokens[t])))
+        logits = log_concept_predictive(hyper, n, n_k[:, i[t]], rows, n_w, count[t], tokens[t],
+                                        V, word_power)
         log_p = logits - jax.nn.logsumexp(logits)
         pick = jnp.where(forced, given[t], jnp.argmax(logits + gumbel[t])).astype(jnp.int32)
         on = members[t]
@@ -105,7 +100,7 @@ def split_merge(key, C, i, index, count, V_table: int, V, hyper: Hyper, word_mas
     split = c1 == c2_now
     empty = ~jnp.any(jax.nn.one_hot(C, L, dtype=jnp.bool_), axis=0)
     E = jnp.sum(empty)
-    fresh = jnp.argmax(jnp.where(empty, -jnp.log(-jnp.log(u[3:])), -jnp.inf))
+    fresh = jnp.argmax(jnp.where(empty, gumbel_of(u[3:]), -jnp.inf))
     c2 = jnp.where(split, fresh, c2_now)
     members = ((C == c1) | (C == c2_now)) & (jnp.arange(N) != t1) & (jnp.arange(N) != t2)
     g, log_q = _allocate(k_alloc, i, index, count, V_table, V, hyper, members, (t1, t2),

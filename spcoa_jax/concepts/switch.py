@@ -36,14 +36,15 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import gammaln
 
-from kernels.samplers import log_gamma, uniforms
+from kernels.samplers import gumbels, log_gamma, uniforms
 from kernels.special import lgamma_positive
-from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, log_dirichlet_multinomial
+from spcoa_jax.concepts.hyper import (
+    ABSENT_LOG_W,
+    Hyper,
+    log_concept_predictive,
+    log_dirichlet_multinomial,
+)
 from spcoa_jax.concepts.hyperprior import background_grid_evidence, log_mean_on_grid
-
-
-def _gumbel(key, shape):
-    return -jnp.log(-jnp.log(uniforms(key, shape)))
 
 
 def _rising(x, k):
@@ -119,7 +120,7 @@ def switch_concepts(key, C, i, s, g, index, count, width: int, V, hyper: Hyper, 
     n_s = J * (repeat + 1)
     # one sampler call: one piece of program (the templates' columns last, so that G = 1 draws
     # what the switch model always drew)
-    gumbel = _gumbel(key, (N, L + n_s + (G if G > 1 else 0)))
+    gumbel = gumbels(key, (N, L + n_s + (G if G > 1 else 0)))
     gumbel_C, gumbel_s = gumbel[:, :L], gumbel[:, L:L + n_s].reshape(N, J, repeat + 1)
     gumbel_g = gumbel[:, L + n_s:]
     outcomes = jnp.arange(repeat + 1, dtype=jnp.float32)
@@ -146,13 +147,8 @@ def switch_concepts(key, C, i, s, g, index, count, width: int, V, hyper: Hyper, 
         rows = jnp.stack([jax.lax.dynamic_index_in_dim(n_vl, idx[j], keepdims=False)
                           for j in range(J)]) - s_t[:, None] * old          # [J, L]
         bg_rows = m_vg[idx] - b_t[:, None] * old_g                           # [J, G]
-        logits = (jnp.log(n_l + hyper.gamma / L) + jnp.log(n_kl[k] - old + hyper.alpha / K)
-                  - jnp.log(n_l + hyper.alpha))
-        a = jnp.maximum(rows, 0.0) + hyper.beta0
-        A = jnp.maximum(n_lw, 0.0) + V * hyper.beta0
-        logits = logits + word_power * (
-            jnp.sum(lgamma_positive(a + s_t[:, None]) - lgamma_positive(a), axis=0)
-            + lgamma_positive(A) - lgamma_positive(A + jnp.sum(s_t)))
+        logits = log_concept_predictive(hyper, n_l, n_kl[k] - old, rows, n_lw, s_t,
+                                        jnp.sum(s_t), V, word_power)
         c_new = jnp.argmax(logits + gumbel_C[t]).astype(C.dtype)
         new = jax.nn.one_hot(c_new, L, dtype=jnp.float32)
         if G > 1:  # g_t given the switches: the concept step's twin on the background tokens

@@ -14,7 +14,7 @@ from spcoa_jax._exports import exports
 
 __all__, __getattr__, __dir__ = exports(__name__, {
     "spcoa_jax.experiments.config": ["Config", "load_config"],
-    "spcoa_jax.experiments.learning": ["ModelSpec", "model_spec", "fit_model"],
+    "spcoa_jax.experiments.learning": ["model_spec", "learn_seeds"],
     "spcoa_jax.experiments.paired": ["paired_difference", "paired_table"],
     "spcoa_jax.experiments.runner": ["run_experiment"],
     "spcoa_jax.experiments.teaching": ["Teaching", "dataset_teaching", "world_teaching"],

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES
+from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES, ModelSpec
 from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
 from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
@@ -74,32 +74,39 @@ class Speech:
     type_moves: int = TYPE_MOVES  # type-based split/merge moves after each sweep (0: none)
 
 
+_SPEC = ModelSpec()
+
+
 @dataclass(frozen=True)
 class Gibbs:
+    """[gibbs]: the models run, the chains, and the model's settings (their defaults those of
+    :class:`~spcoa_jax.concepts.fit.ModelSpec` and :class:`~spcoa_jax.concepts.hyper.Hyper`,
+    read from there: one default for the library and the commands)."""
+
     models: tuple = ("spcoa", "dpm")
     chains: int = 16
     iterations: int = 100
     anneal: int = 0
     select: str = "joint"    # chain selection: "joint" | "likelihood" | "mi"
-    sampler: str = "collapsed"  # C_t: "collapsed" (W, φ, π integrated out) | "blocked" (eq. 13)
-    words: str = "templates"  # word model: "templates" (concept or background word per
+    sampler: str = _SPEC.sampler  # C_t: "collapsed" (W, φ, π integrated out) | "blocked"
+    words: str = _SPEC.words  # word model: "templates" (concept or background word per
                              # token, the background a mixture of sentence templates) |
                              # "switch" (one background) | "mi" (weighted by mutual
                              # information with place) | "all" (the paper's)
-    hyper_prior: bool = True  # draw β0 and V0 from hyper-priors (concepts/hyperprior.py)
-    split_merge: int = 0     # split-merge proposals of whole concepts a sweep (collapsed)
-    switch_start: str = "rare"  # the chains' start: "coin" | "background" | "mixed" | "rare"
-                             # (half the chains from the rarest words: concepts/fit.py)
-    L: int = 50
-    K: int = 50
-    alpha: float = 1.5
-    gamma: float = 8.0
-    beta0: float = 0.5
-    kappa0: float = 0.001
-    V0: float = 0.1          # V0 = diag(V0, V0) m² (the paper's 1000 cm²)
-    nu0: float = 2.0
-    G: int = 10              # sentence templates of words = "templates" (weak limit)
-    eta: float = 1.0         # their proportions ρ ~ Dir(η/G)
+    hyper_prior: bool = True  # β0, V0 (and β_bg: templates) on hyper-priors (hyperprior.py)
+    split_merge: int = _SPEC.split_merge  # split-merge proposals of whole concepts a sweep
+    switch_start: str = _SPEC.switch_start  # the chains' start: "coin" | "background" |
+                             # "mixed" | "rare" (half the chains from the rarest words)
+    L: int = _SPEC.hyper.L
+    K: int = _SPEC.hyper.K
+    alpha: float = _SPEC.hyper.alpha
+    gamma: float = _SPEC.hyper.gamma
+    beta0: float = _SPEC.hyper.beta0
+    kappa0: float = _SPEC.hyper.kappa0
+    V0: float = _SPEC.hyper.V0[0][0]  # V0 = diag(V0, V0) m² (the paper's 1000 cm²)
+    nu0: float = _SPEC.hyper.nu0
+    G: int = _SPEC.hyper.G   # sentence templates of words = "templates" (weak limit)
+    eta: float = _SPEC.hyper.eta  # their proportions ρ ~ Dir(η/G)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from spcoa_jax.concepts.diagnostics import coclustering_agreement, selection_gap, split_rhat
-from spcoa_jax.concepts.dpm import fit_dpm
-from spcoa_jax.concepts.fit import FitResult, concepts_used, fit, selected_state
+from spcoa_jax.concepts.dpm import dpm_spec
+from spcoa_jax.concepts.fit import FitResult, ModelSpec, concepts_used, fit, selected_state
 from spcoa_jax.concepts.gibbs import GibbsState, concepts_holding
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, FIXED, HyperPrior
@@ -19,62 +19,29 @@ from spcoa_jax.experiments.teaching import Teaching, ari_against, place_name_par
 from spcoa_jax.speech.corpus import TRANSCRIPTS, Corpus, heard_corpus
 
 
-class ModelSpec(NamedTuple):
-    """What one model name fits with: its hyper-parameters, word model, sampler, hyper-priors."""
-
-    hyper: Hyper
-    words: str
-    sampler: str
-    prior: HyperPrior
-    positions: bool     # has position distributions (i_t, place names): not the DPM
-    split_merge: int = 0  # split–merge proposals a sweep (collapsed sampler)
-    switch_start: str = "coin"  # the switches' start (gibbs.SWITCH_STARTS)
-
-
-def model_spec(model: str, hyper: Hyper, *, words: str = "templates",
-               sampler: str = "collapsed", hyper_prior: bool = True, split_merge: int = 0,
-               switch_start: str = "rare") -> ModelSpec:
-    """``"spcoa"``: the engine's model (``words``, ``sampler`` and, with ``hyper_prior``,
-    β0 and V0 drawn from their hyper-priors: :class:`~spcoa_jax.concepts.hyperprior.HyperPrior`,
-    and β_bg too under ``words="templates"``; β0 stays fixed under the fractional counts of
-    ``words="mi"``). The default: the template word model, half the chains started from the
-    rarest words (``switch_start="rare"``; chosen on CC4F with its positions moved, docs/log.md
-    2026-12-25). ``"spcoa_paper"``: the paper's model as printed, every word a concept word, its
-    hyper-parameters (``Hyper()``'s, at ``hyper``'s L and K), the blocked sampler. ``"dpm"``: the
-    words-only baseline with the same word model and priors as ``"spcoa"`` (the switch model
-    where that is ``"templates"``). ``split_merge``: proposals a sweep of whole concepts,
-    ``switch_start``: where the switches start (neither in ``"spcoa_paper"``: the paper's
-    sampler)."""
+def model_spec(model: str, hyper: Hyper = Hyper(), *, words: str = ModelSpec().words,
+               sampler: str = ModelSpec().sampler, hyper_prior: bool = True,
+               split_merge: int = 0, switch_start: str = ModelSpec().switch_start) -> ModelSpec:
+    """The :class:`~spcoa_jax.concepts.fit.ModelSpec` a model name fits with. ``"spcoa"``: the
+    engine's model (``words``, ``sampler`` and, with ``hyper_prior``, β0 and V0 drawn from
+    their hyper-priors, β_bg too under ``words="templates"``; β0 stays fixed under the
+    fractional counts of ``words="mi"``); with the defaults, ``ModelSpec(hyper)``.
+    ``"spcoa_paper"``: the paper's model as printed, every word a concept word, its
+    hyper-parameters (``Hyper()``'s, at ``hyper``'s L and K), the blocked sampler. ``"dpm"``:
+    the words-only baseline with the same word model and priors as ``"spcoa"``
+    (:func:`~spcoa_jax.concepts.dpm.dpm_spec`). ``split_merge``: proposals a sweep of whole
+    concepts, ``switch_start``: where the switches start (neither in ``"spcoa_paper"``: the
+    paper's sampler)."""
     prior = HyperPrior() if hyper_prior else FIXED
     if words == "templates" and hyper_prior:
         prior = prior._replace(beta_bg=BETA_BG_GRID)
     if words == "mi":
         prior = prior._replace(beta0=None)
     if model == "spcoa_paper":
-        return ModelSpec(Hyper(L=hyper.L, K=hyper.K), "all", "blocked", FIXED, True)
-    if model == "dpm":  # without positions a concept and a template are interchangeable roles,
-        # and the template DPM's chains settle on concepts by template (ARI_C ≈ 0 on CC4F and
-        # SIGVerseV2 at every stress point, docs/log.md 2026-12-25): its words-only baseline
-        # keeps the one background of the switch model
-        dpm_words = {"mi": "all", "templates": "switch"}.get(words, words)
-        return ModelSpec(hyper._replace(K=1), dpm_words, sampler,
-                         prior._replace(V0=None, beta_bg=None), False, split_merge,
-                         switch_start)
-    return ModelSpec(hyper, words, sampler, prior, True, split_merge, switch_start)
-
-
-def fit_model(key, x, O, spec: ModelSpec, *, chains: int, iterations: int, anneal: int = 0,
-              select: str = "joint", trace: bool = False) -> FitResult:
-    """Fit ``spec`` (:func:`model_spec`) to positions x [N, 2] and counts O [N, V]; the DPM
-    sees O alone and has no ``anneal``. ``trace``: record the chains' traces (R̂)."""
-    if not spec.positions:
-        return fit_dpm(key, O, spec.hyper, chains=chains, iterations=iterations, select=select,
-                       sampler=spec.sampler, words=spec.words, prior=spec.prior, trace=trace,
-                       split_merge=spec.split_merge, switch_start=spec.switch_start)
-    return fit(key, jnp.asarray(x), O, spec.hyper, chains=chains, iterations=iterations,
-               anneal=anneal, select=select, words=spec.words, sampler=spec.sampler,
-               prior=spec.prior, trace=trace, split_merge=spec.split_merge,
-               switch_start=spec.switch_start)
+        return ModelSpec(Hyper(L=hyper.L, K=hyper.K), "all", "blocked", FIXED,
+                         switch_start="coin")   # unread: the paper's model has no switches
+    spec = ModelSpec(hyper, words, sampler, prior, True, split_merge, switch_start)
+    return dpm_spec(spec) if model == "dpm" else spec
 
 
 class SeedLearned(NamedTuple):
@@ -127,7 +94,7 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
                 **fit_options) -> tuple[dict[str, list], SeedLearned]:
     """Learn seed s = seed_offset .. seed_offset + seeds − 1 from ``teaching_of(s)``, its corpus
     as ``speech`` hears it (:func:`~spcoa_jax.speech.corpus.heard_corpus`) and ``fit_options``
-    of :func:`fit_model`; a seed's numbers depend on s alone.
+    of :func:`~spcoa_jax.concepts.fit.fit`; a seed's numbers depend on s alone.
 
     Returns the per-seed scores (``ARI_C``, ``ARI_i`` where the teaching has labels,
     ``concepts_used``, and for a model with positions ``PAR_name``, one per teaching spot of
@@ -140,7 +107,7 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
         teaching = teaching_of(seed)
         k_words, key = jax.random.split(jax.random.key(seed))
         corpus = heard_corpus(k_words, teaching.sentences, speech, segment_iterations)
-        r = fit_model(key, teaching.x, corpus.O, spec, **fit_options)
+        r = fit(key, teaching.x, corpus.O, spec, **fit_options)
         s = selected_state(r)
         if teaching.labels is not None:
             scores["ARI_C"].append(ari_against(s.C, teaching.labels, L))

@@ -23,12 +23,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from spcoa_jax.concepts.fit import FitResult, selected_state
+from spcoa_jax.concepts.fit import FitResult, ModelSpec, fit, selected_state
 from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.experiments.learning import ModelSpec, fit_model, model_spec
+from spcoa_jax.experiments.learning import model_spec
 from spcoa_jax.experiments.teaching import (
     Teaching,
     ari_against,
@@ -195,8 +195,8 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
     k = jax.random.fold_in(jax.random.fold_in(key, FIT),
                            METHODS.index(method) * len(MODELS) + MODELS.index(model))
     O = np.asarray(heard.segmentation.O, np.float32)
-    r = fit_model(k, x, O, spec, chains=g.chains, iterations=g.iterations, anneal=g.anneal,
-                  select=g.select)
+    r = fit(k, x, O, spec, chains=g.chains, iterations=g.iterations, anneal=g.anneal,
+            select=g.select)
     s = selected_state(r)
     t = inp.teaching
     metrics = {"ARI_C": ari_against(s.C, t.labels, spec.hyper.L),

@@ -194,6 +194,9 @@ def mcl(key, particles: Particles, u: jnp.ndarray, z: jnp.ndarray, sensor_model:
 
 
 INJECTIONS = ("none", "uniform", "local")
+PROPOSAL_KEY, LOST_KEY = 1, 2
+"""fold_in numbers of a step's proposal and lost-robot restart keys: folded, not split off
+the step key, so that a filter without them draws as it did."""
 
 
 def injection_rate(recovery: Recovery, log_evidence: jnp.ndarray, config: MCLConfig):
@@ -305,8 +308,7 @@ def _mcl(key, particles, u, z, sensor_model, noise, grid, extra, extra_data, pro
         x = sample_motion(k_motion, parts.x, u_t, noise)
         log_w = parts.log_w
         if proposing:
-            # folded, not split off the step key: the draws without a proposal stay as they were
-            k_prop, k_take = jax.random.split(jax.random.fold_in(key_t, 1))
+            k_prop, k_take = jax.random.split(jax.random.fold_in(key_t, PROPOSAL_KEY))
             proposal = propose(pdata_t, k_prop, x, log_w)
             take = jax.random.uniform(k_take, (num,)) < proposal.rate
             x = jnp.where(take[:, None], proposal.x, x)
@@ -321,7 +323,7 @@ def _mcl(key, particles, u, z, sensor_model, noise, grid, extra, extra_data, pro
             if config.restart_lost:
                 # no particle on a free cell: the weights sum to ~exp(off_free_log_p)
                 lost = log_on_free < 0.5 * config.off_free_log_p
-                k_lost = jax.random.fold_in(key_t, 2)  # folded: the other draws stay as they were
+                k_lost = jax.random.fold_in(key_t, LOST_KEY)
                 x, log_w = jax.lax.cond(
                     lost, lambda: (sample_free_poses(k_lost, grid, num),
                                    jnp.full((num,), -jnp.log(jnp.float32(num)))),

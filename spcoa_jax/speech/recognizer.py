@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from kernels.samplers import gumbel_of
 from spcoa_jax.host_rng import host_rng
 from spcoa_jax.speech.lattice import Arc, Lattice, LatticeBatch, best_path, from_arcs, unstack
 from spcoa_jax.speech.syllables import PHONEMES, VOWELS, S
@@ -109,7 +110,7 @@ _DRAWS = 3 + (K + 4) + (K + 2) + (K + 2) * S
 
 
 def _gumbel(u):
-    return -jnp.log(-jnp.log(jnp.clip(u, 1e-12, 1.0 - 1e-7)))
+    return gumbel_of(jnp.clip(u, 1e-12, 1.0 - 1e-7))
 
 
 def _simulate(draws, syl, length, log_conf, ch: Channel, n_heard: int):
