@@ -137,23 +137,23 @@ def test_hastings_ratio_is_the_proposal_probabilities_ratio():
 
     def proposals(x):
         """{x': number of sites of x whose proposal is x'} and |Sigma(x)|."""
-        sigma = np.array([moves.sites(u, w) for u, w in enumerate(x)])
+        site_counts = np.array([moves.sites(u, w) for u, w in enumerate(x)])
         out: Counter = Counter()
         for u in range(len(x)):
-            for r in range(sigma[u]):
-                p = moves.propose(x, sigma, u, r)
+            for r in range(site_counts[u]):
+                p = moves.propose(x, site_counts, u, r)
                 if p is not None:
                     out[_state(cands, types, [p[0].get(v, x[v]) for v in range(len(x))])] += 1
-        return out, int(sigma.sum())
+        return out, int(site_counts.sum())
 
     table = {_state(cands, types, x): proposals(x) for x in states}
     checked, splits_and_merges, uneven = 0, Counter(), 0
     for x in states:
-        sigma = np.array([moves.sites(u, w) for u, w in enumerate(x)])
+        site_counts = np.array([moves.sites(u, w) for u, w in enumerate(x)])
         key = _state(cands, types, x)
         for u in range(len(x)):
-            for r in range(sigma[u]):
-                p = moves.propose(x, sigma, u, r)
+            for r in range(site_counts[u]):
+                p = moves.propose(x, site_counts, u, r)
                 if p is None:
                     continue
                 new, log_h = p
@@ -173,15 +173,15 @@ def _sample_and_compare(cands, types, model, exact, scale=1.0):
     moves = TypeMoves(cands, types, max_word=MAX_WORD)
     rng = np.random.default_rng(5)
     current = [[] for _ in cands]
-    sigma = np.zeros(len(cands), np.int64)
+    site_counts = np.zeros(len(cands), np.int64)
     sweeps, burn = 6000, 100
     drawn = []
     for sweep in range(sweeps + burn):
         # one utterance by a blocked draw, then type moves: most of the mixing is theirs
         for u in (rng.permutation(len(cands)) if sweep < 2 else [rng.integers(len(cands))]):
-            _blocked_draw(rng, model, moves, cands, current, sigma, u, scale)
+            _blocked_draw(rng, model, moves, cands, current, site_counts, u, scale)
         for _ in range(3):
-            moves.step(rng, model, current, sigma, scale)
+            moves.step(rng, model, current, site_counts, scale)
         if sweep >= burn:
             drawn.append(_state(cands, types, current))
     keys = sorted(exact, key=exact.get, reverse=True)
@@ -233,14 +233,14 @@ def test_type_moves_weigh_the_paths_of_words_and_pieces():
     _sample_and_compare(cands, types, model, _exact_posterior(p0, d, theta, acoustic), scale)
 
 
-def _blocked_draw(rng, model, moves, cands, current, sigma, u, scale=1.0):
+def _blocked_draw(rng, model, moves, cands, current, site_counts, u, scale=1.0):
     """Utterance u's blocked draw: its words out, a path and segmentation drawn, back in."""
     c = cands[u]
     if current[u]:
         model.remove(rng, c.wtype[current[u]].tolist())
     current[u] = sample_words(rng, model, c, beta=scale)
     model.add(rng, c.wtype[current[u]].tolist())
-    sigma[u] = moves.sites(u, current[u])
+    site_counts[u] = moves.sites(u, current[u])
 
 
 def _autocorrelation_time(x, lags=40):
@@ -258,13 +258,13 @@ def test_seating_stays_consistent_and_a_rejection_restores_it():
     moves = TypeMoves(cands, types, max_word=6)
     rng = np.random.default_rng(7)
     current = [[] for _ in cands]
-    sigma = np.zeros(len(cands), np.int64)
+    site_counts = np.zeros(len(cands), np.int64)
     for sweep in range(12):
         for u in rng.permutation(len(cands)):
-            _blocked_draw(rng, model, moves, cands, current, sigma, u)
+            _blocked_draw(rng, model, moves, cands, current, site_counts, u)
         for _ in range(10):
             before = copy.deepcopy([level.tables for level in model._levels()])
-            if not moves.step(rng, model, current, sigma):
+            if not moves.step(rng, model, current, site_counts):
                 assert [level.tables for level in model._levels()] == before
             for level in model._levels():
                 level.check()
@@ -276,7 +276,7 @@ def test_seating_stays_consistent_and_a_rejection_restores_it():
                              for ws in [cands[u].wtype[cur].tolist()]
                              for v, w in zip([model.W, *ws], [*ws, model.W]))
             assert seated == Counter({(h, w): sum(s) for h, ds in model.word2.tables.items() for w, s in ds.items()})
-            assert list(sigma) == [moves.sites(u, cur) for u, cur in enumerate(current)]
+            assert list(site_counts) == [moves.sites(u, cur) for u, cur in enumerate(current)]
             for u, cur in enumerate(current):  # each utterance is still a path of its lattice
                 c = cands[u]
                 assert c.start[cur[0]] == 0 and all(c.end[a] == c.start[b] for a, b in zip(cur, cur[1:]))

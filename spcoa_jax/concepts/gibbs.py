@@ -168,9 +168,9 @@ def collapsed_concepts(key, C, i, O, words: SparseWords, hyper: Hyper, word_powe
     return jax.lax.scan(_step, start, jnp.arange(N))[0][0]
 
 
-def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask, words=True):
+def _theta_given_indices(key, x, O, C, i, hyper: Hyper, word_power, word_mask):
     c = counts(x, O, C, i, hyper.L, hyper.K)
-    return sample_theta(key, c._replace(n_lv=word_power * c.n_lv), hyper, word_mask, words)
+    return sample_theta(key, c._replace(n_lv=word_power * c.n_lv), hyper, word_mask)
 
 
 class Chain(NamedTuple):

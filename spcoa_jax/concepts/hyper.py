@@ -180,7 +180,7 @@ def log_joint_collapsed(x, O, C, i, hyper: Hyper, word_mask=None):
     return t["gamma"] + t["alpha"] + t["beta0"] + t["V0"]
 
 
-def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = True):
+def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, draw_W: bool = True):
     """Θ ~ p(Θ | x, O, C, i): eqs. 15 (W), 17 (μ, Σ), 18 (π), 20 (φ) — exact draws of every
     block, with zero counts a draw from the prior. With ``word_mask [V]``, W_l ~ Dir(β0 + n_l)
     over the masked-in words only; the others get log W = ``ABSENT_LOG_W``.
@@ -188,24 +188,24 @@ def sample_theta(key, c: Counts, hyper: Hyper, word_mask=None, words: bool = Tru
     Returns (Θ, M) with M [K, D, D] the upper-triangular precision factors, Σ_k⁻¹ = M_k M_kᵀ,
     that eq. 12 of the next sweep evaluates the position densities with. Given C and i the
     blocks are independent, so all gamma variates of W, φ and π come from one call. With
-    ``words=False`` W is not drawn (Θ's log W is empty, [L, 0]): the collapsed sweep, which
+    ``draw_W=False`` W is not drawn (Θ's log W is empty, [L, 0]): the collapsed sweep, which
     never reads W, skips its L·V gamma variates.
     """
     L, K = hyper.L, hyper.K
-    V = c.n_lv.shape[-1] if words else 0
+    V = c.n_lv.shape[-1] if draw_W else 0
     D = c.sx_k.shape[-1]
     m_n, kappa_n, V_n, nu_n = niw_posterior(c, hyper)
     k_gamma, k_normal = jax.random.split(key)
     # all gamma variates (W, φ, π, Bartlett's diagonal) from one call, all normals from another:
     # each sampler call is a separate piece of the compiled program, seconds of XLA's time
-    shapes = jnp.concatenate(([(hyper.beta0 + c.n_lv).reshape(-1)] if words else [])
+    shapes = jnp.concatenate(([(hyper.beta0 + c.n_lv).reshape(-1)] if draw_W else [])
                              + [(hyper.alpha / K + c.n_lk).reshape(-1), hyper.gamma / L + c.n_l,
                                 bartlett_shapes(nu_n, D).reshape(-1)])
     g = log_gamma(k_gamma, shapes)
     log_W = g[:L * V].reshape(L, V)
-    if words and word_mask is None:
+    if draw_W and word_mask is None:
         log_W = log_W - logsumexp(log_W, axis=-1, keepdims=True)
-    elif words:  # normalised over the vocabulary only
+    elif draw_W:  # normalised over the vocabulary only
         log_W = jnp.where(word_mask, log_W, -jnp.inf)
         log_W = jnp.where(word_mask, log_W - logsumexp(log_W, axis=-1, keepdims=True),
                           ABSENT_LOG_W)

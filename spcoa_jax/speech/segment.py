@@ -144,7 +144,7 @@ def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float
     moves = TypeMoves(cands, types, max_word) if type_moves else None
     anneal = max(1, iterations // 3) if anneal is None else anneal
     current: list[list[int]] = [[] for _ in cands]
-    sigma = np.zeros(len(cands), np.int64)
+    site_counts = np.zeros(len(cands), np.int64)
     for it in range(iterations):
         beta = min(1.0, beta0 + (1.0 - beta0) * it / anneal)
         for u in rng.permutation(len(cands)):
@@ -156,10 +156,10 @@ def gibbs(key, lattices: Sequence[Lattice], iterations: int = 100, *, amw: float
             current[u] = sample_words(rng, model, c, beta, amw)
             model.add(rng, c.wtype[current[u]].tolist())
             if type_moves:
-                sigma[u] = moves.sites(u, current[u])
+                site_counts[u] = moves.sites(u, current[u])
         if type_moves and (it + 1) % type_every == 0:
             for _ in range(type_moves):
-                moves.step(rng, model, current, sigma, beta * amw)
+                moves.step(rng, model, current, site_counts, beta * amw)
         if resample:
             model.resample(rng)
     for u in range(len(cands)) if decode else ():

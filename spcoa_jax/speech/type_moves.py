@@ -80,17 +80,19 @@ class TypeMoves:
         self._types_of[u] = set(self.cands[u].wtype[list(words)].tolist())
         return self._sites(u, words)
 
-    def step(self, rng, model: WordModel, current: list[list[int]], sigma: np.ndarray,
+    def step(self, rng, model: WordModel, current: list[list[int]], site_counts: np.ndarray,
              scale: float = 1.0) -> bool:
         """One proposal, accepted or not by MH; ``current`` (each utterance's words) and
-        ``sigma`` (each one's ``sites``) are updated in place when it is accepted. ``scale``:
-        the acoustic weight times the inverse temperature of the sweep."""
-        total = int(sigma.sum())
+        ``site_counts`` (each one's ``sites``, |Σ|) are updated in place when it is accepted.
+        ``scale``: the acoustic weight times the inverse temperature of the sweep."""
+        total = int(site_counts.sum())
         if total == 0:
             return False
         self.proposed += 1
-        u = min(int(np.searchsorted(np.cumsum(sigma), rng.random() * total, side="right")), sigma.size - 1)
-        proposal = self.propose(current, sigma, u, int(rng.integers(sigma[u])), rng, scale)
+        u = min(int(np.searchsorted(np.cumsum(site_counts), rng.random() * total, side="right")),
+                site_counts.size - 1)
+        proposal = self.propose(current, site_counts, u, int(rng.integers(site_counts[u])), rng,
+                                scale)
         if proposal is None:
             return False
         new, log_hastings = proposal
@@ -103,13 +105,13 @@ class TypeMoves:
         if math.log(rng.random()) < log_new - log_old + log_acoustic + log_hastings:
             model.commit()
             for v in affected:
-                current[v], sigma[v] = new[v], self.sites(v, new[v])
+                current[v], site_counts[v] = new[v], self.sites(v, new[v])
             self.accepted += 1
             return True
         model.undo()
         return False
 
-    def propose(self, current: Sequence[Sequence[int]], sigma: np.ndarray, u: int, r: int,
+    def propose(self, current: Sequence[Sequence[int]], site_counts: np.ndarray, u: int, r: int,
                 rng=None, scale: float = 1.0):
         """The proposal named by site ``r`` of utterance ``u``: ({utterance: its new words} for
         the utterances it changes, log T(x | x') - log T(x' | x)), or None where it is rejected
@@ -119,7 +121,7 @@ class TypeMoves:
         named = self._name(u, current[u], r)
         if named is None:
             return None
-        new, m_old, m_new, total_new, log_cuts = {}, 0, 0, int(sigma.sum()), 0.0
+        new, m_old, m_new, total_new, log_cuts = {}, 0, 0, int(site_counts.sum()), 0.0
         w, a, c = named
         for v, words in enumerate(current):
             seen = self._types_of.get(v, ())
@@ -137,9 +139,9 @@ class TypeMoves:
                 return None
             new[v] = swapped
             m_old, m_new = m_old + m, m_new + self._count(v, swapped, *named)
-            total_new += self._sites(v, swapped) - int(sigma[v])
+            total_new += self._sites(v, swapped) - int(site_counts[v])
             log_cuts += back[2] - log_q
-        return new, math.log(m_new * int(sigma.sum()) / (m_old * total_new)) + log_cuts
+        return new, math.log(m_new * int(site_counts.sum()) / (m_old * total_new)) + log_cuts
 
     def _sites(self, u: int, words) -> int:
         k = self.length[self.cands[u].wtype[list(words)]]
