@@ -94,3 +94,33 @@ def test_a_seed_gives_the_same_numbers_alone_and_beside_others(tmp_path, capsys)
     _, both = _run(capsys, *segment, "--seeds", "3")
     _, alone = _run(capsys, *segment, "--seeds", "1", "--seed-offset", "1")
     assert both["per_seed"]["PAR_sentence"][1:2] == alone["per_seed"]["PAR_sentence"]
+
+
+def test_learn_from_a_real_lattice_folder(tmp_path, capsys, step30_path):
+    """``spcoa learn --positions F --lattices DIR``: the authors' Julius folder (fstlist order)
+    segmented into words and learned from, with 30 positions of five places made up here; a
+    folder that does not match the positions, transcripts of lattices and a built-in world's
+    lattices are refused, each naming what was expected."""
+    lattices = step30_path / "fst_gmm"
+    place = [k for k in range(5) for _ in range(6)]
+    (tmp_path / "p.txt").write_text("".join(f"{4.0 * (k % 3)} {4.0 * (k // 3) + 0.1 * j}\n"
+                                            for j, k in enumerate(place)))
+    (tmp_path / "l.txt").write_text(",".join(map(str, place)) + "\n")
+    lines = (tmp_path / "p.txt").read_text().splitlines(True)
+    (tmp_path / "p29.txt").write_text("".join(lines[:29]))
+    code, err = _run(capsys, "learn", "--positions", str(tmp_path / "p29.txt"), "--lattices",
+                     str(lattices), *SHORT)
+    assert code == 2 and "30 lattices for 29 teaching positions" in err and "fst_gmm" in err
+    code, err = _run(capsys, "learn", "--positions", str(tmp_path / "p.txt"), "--lattices",
+                     str(lattices), "--words", "transcripts", *SHORT)
+    assert code == 2 and "choose --words lattice, nbest1 or bos" in err
+    code, err = _run(capsys, "learn", "--world", "room", "--lattices", str(lattices), *SHORT)
+    assert code == 2 and "--lattices goes with --data or --positions" in err
+    code, result = _run(capsys, "learn", "--positions", str(tmp_path / "p.txt"), "--labels",
+                        str(tmp_path / "l.txt"), "--lattices", str(lattices),
+                        "--segment-iterations", "2", *SHORT)
+    assert code == 0 and result["words"] == "lattice"
+    assert result["lattices"] == {"utterances": 30, "order": "fstlist.txt", "txt": 30}
+    assert result["lattice_folder"] == str(lattices) and "ARI_C" in result
+    words = [w for ws in result["top_words"].values() for w in ws]
+    assert words and all(isinstance(w, str) and w for w in words)

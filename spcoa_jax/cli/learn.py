@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -14,6 +15,7 @@ from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES, ModelSpec
 from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.store import save_theta
+from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.baselines import BASELINES, kmeans_report
 from spcoa_jax.experiments.config import MODELS
 from spcoa_jax.experiments.learning import (
@@ -26,6 +28,7 @@ from spcoa_jax.experiments.learning import (
 from spcoa_jax.experiments.results import mean_std
 from spcoa_jax.experiments.teaching import dataset_teaching, world_teaching
 from spcoa_jax.speech.corpus import TRANSCRIPTS
+from spcoa_jax.speech.lattice_folder import FORMATS, corpus_report, read_lattice_folder
 from spcoa_jax.speech.segment import METHODS
 from spcoa_jax.world.scenario import make_trial
 from spcoa_jax.world.spcodataset import UNITS, load_teaching, position_report
@@ -42,8 +45,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--units", choices=UNITS,
                         help="unit of the positions (default: the layout's; explicit files: m)")
     parser.add_argument("--encoding", help="text encoding of the data (default UTF-8 or Shift-JIS)")
-    parser.add_argument("--words", default=TRANSCRIPTS, choices=(TRANSCRIPTS,) + METHODS,
-                        help="the sentences' own words, or recognized and segmented speech")
+    parser.add_argument("--words", choices=(TRANSCRIPTS,) + METHODS,
+                        help="the sentences' own words (the default), or recognized and "
+                             "segmented speech (with --lattices: those lattices, default "
+                             "'lattice'; else the simulated recognizer's)")
+    parser.add_argument("--lattices", type=Path,
+                        help="the utterances' real recognition: a folder of lattices (NNN.txt / "
+                             "NNN.fst, isyms.txt, fstlist.txt), one per teaching position")
+    parser.add_argument("--lattice-format", default="auto", choices=FORMATS,
+                        help="which lattice files to read where both are present")
     parser.add_argument("--segment-iterations", type=int, default=100,
                         help="sweeps of the word segmentation (lattice, nbest1)")
     parser.add_argument("--model", default="spcoa", choices=MODELS)
@@ -79,18 +89,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _teaching(args):
-    """(seed → its teaching, what the JSON says of the data read)."""
+    """(seed → its teaching, what the JSON says of the data read, the lattices or None)."""
     if args.world is not None:
-        return (lambda seed: world_teaching(make_trial(args.world, seed))), {}
+        if args.lattices is not None:
+            raise SpcoaError("a built-in world's speech is the simulated recognizer's: "
+                             "--lattices goes with --data or --positions", key="lattices")
+        return (lambda seed: world_teaching(make_trial(args.world, seed))), {}, None
     data = load_teaching(args.data, positions=args.positions, sentences=args.sentences,
                          labels=args.labels, names=args.names, units=args.units,
-                         encoding=args.encoding)
+                         encoding=args.encoding, lattices=args.lattices is not None)
     teaching = dataset_teaching(data)
-    return (lambda seed: teaching), position_report(data)
+    report = position_report(data)
+    lattices = None
+    if args.lattices is not None:
+        corpus = read_lattice_folder(args.lattices, fmt=args.lattice_format,
+                                     encoding=args.encoding)
+        if len(corpus.lattices) != len(teaching.x):
+            raise SpcoaError(f"{len(corpus.lattices)} lattices for {len(teaching.x)} teaching "
+                             f"positions ({args.data or args.positions}): expected one lattice "
+                             "per utterance, in the positions' order", path=args.lattices)
+        lattices = corpus.lattices
+        report = {**report, **corpus_report(corpus)}
+    return (lambda seed: teaching), report, lattices
 
 
 def main(args: argparse.Namespace) -> int:
-    teaching_of, report = _teaching(args)
+    teaching_of, report, lattices = _teaching(args)
+    if args.words is None:
+        args.words = TRANSCRIPTS if lattices is None else "lattice"
     baseline = (kmeans_report(teaching_of, args.seeds, args.seed_offset)
                 if args.baseline == "kmeans" else None)
     spec = model_spec(args.model, Hyper(), words=args.word_selection, sampler=args.sampler,
@@ -98,7 +124,7 @@ def main(args: argparse.Namespace) -> int:
                       switch_start=args.switch_start)
     hyper = spec.hyper
     scores, first = learn_seeds(teaching_of, args.seeds, spec, seed_offset=args.seed_offset,
-                                speech=args.words,
+                                speech=args.words, lattices=lattices,
                                 segment_iterations=args.segment_iterations, chains=args.chains,
                                 iterations=args.iterations, anneal=args.anneal,
                                 select=args.select, trace=True)
@@ -106,6 +132,7 @@ def main(args: argparse.Namespace) -> int:
               "seeds": args.seeds, "seed_offset": args.seed_offset,
               "iterations": args.iterations,
               "data": args.data or args.positions or f"world:{args.world}", **report,
+              **({"lattice_folder": str(args.lattices)} if lattices is not None else {}),
               "word_selection": spec.words, "sampler": spec.sampler,
               "split_merge": spec.split_merge, "switch_start": spec.switch_start,
               "hyper_prior": [k for k, v in spec.prior._asdict().items() if v is not None],

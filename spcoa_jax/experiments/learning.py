@@ -91,10 +91,11 @@ def _rhat(trace) -> float:
 
 def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelSpec, *,
                 seed_offset: int = 0, speech: str = TRANSCRIPTS, segment_iterations: int = 100,
-                **fit_options) -> tuple[dict[str, list], SeedLearned]:
+                lattices=None, **fit_options) -> tuple[dict[str, list], SeedLearned]:
     """Learn seed s = seed_offset .. seed_offset + seeds − 1 from ``teaching_of(s)``, its corpus
-    as ``speech`` hears it (:func:`~spcoa_jax.speech.corpus.heard_corpus`) and ``fit_options``
-    of :func:`~spcoa_jax.concepts.fit.fit`; a seed's numbers depend on s alone.
+    as ``speech`` hears it (:func:`~spcoa_jax.speech.corpus.heard_corpus`; from the utterances'
+    own ``lattices`` where given) and ``fit_options`` of :func:`~spcoa_jax.concepts.fit.fit`; a
+    seed's numbers depend on s alone.
 
     Returns the per-seed scores (``ARI_C``, ``ARI_i`` where the teaching has labels,
     ``concepts_used``, and for a model with positions ``PAR_name``, one per teaching spot of
@@ -106,7 +107,7 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
     for seed in range(seed_offset, seed_offset + seeds):
         teaching = teaching_of(seed)
         k_words, key = jax.random.split(jax.random.key(seed))
-        corpus = heard_corpus(k_words, teaching.sentences, speech, segment_iterations)
+        corpus = heard_corpus(k_words, teaching.sentences, speech, segment_iterations, lattices)
         r = fit(key, teaching.x, corpus.O, spec, **fit_options)
         s = selected_state(r)
         if teaching.labels is not None:

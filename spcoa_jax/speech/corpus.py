@@ -1,6 +1,7 @@
 """The words a learner hears in its teaching sentences, as the counts O_{t,B} that spatial
-concepts are learned from: the sentences' own words (transcripts), or their simulated
-recognition segmented by one of :data:`~spcoa_jax.speech.segment.METHODS`."""
+concepts are learned from: the sentences' own words (transcripts), or their recognition (a real
+recognizer's lattices, or the simulated recognizer's) segmented by one of
+:data:`~spcoa_jax.speech.segment.METHODS`."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.recognizer import recognize
 from spcoa_jax.speech.segment import segment
 from spcoa_jax.speech.syllables import kana_to_syllables, romaji_to_syllables, sentence_to_words
@@ -36,14 +38,21 @@ def transcript_corpus(sentences) -> Corpus:
     return Corpus(O, tuple(vocab), [tuple(kana_to_syllables(w)) for w in vocab])
 
 
-def heard_corpus(key, sentences, words: str = TRANSCRIPTS, iterations: int = 100) -> Corpus:
-    """The sentences as ``words`` hears them: :data:`TRANSCRIPTS`, or the default simulated
-    recognizer's lattices segmented by latticelm (``lattice``), 1-best NPYLM (``nbest1``) or
-    bag of syllables (``bos``) with ``iterations`` sweeps."""
+def heard_corpus(key, sentences, words: str = TRANSCRIPTS, iterations: int = 100,
+                 lattices=None) -> Corpus:
+    """The sentences as ``words`` hears them: :data:`TRANSCRIPTS`, or lattices segmented by
+    latticelm (``lattice``), 1-best NPYLM (``nbest1``) or bag of syllables (``bos``) with
+    ``iterations`` sweeps: the utterances' own ``lattices`` (a real recognizer's, one per
+    sentence) where given, else the default simulated recognizer's of the sentences."""
     if words == TRANSCRIPTS:
+        if lattices is not None:
+            raise SpcoaError("lattices are segmented into words: choose --words lattice, nbest1 "
+                             "or bos, not transcripts", key="words")
         return transcript_corpus(sentences)
     k_rec, k_seg = jax.random.split(key)
-    spoken = [[s for w in sentence_to_words(x) for s in w] for x in sentences]
-    seg = segment(k_seg, recognize(k_rec, spoken).lattices, method=words, iterations=iterations)
+    if lattices is None:
+        spoken = [[s for w in sentence_to_words(x) for s in w] for x in sentences]
+        lattices = recognize(k_rec, spoken).lattices
+    seg = segment(k_seg, lattices, method=words, iterations=iterations)
     return Corpus(np.asarray(seg.O, np.float32), tuple(seg.vocab),
                   [tuple(romaji_to_syllables(v)) for v in seg.vocab])

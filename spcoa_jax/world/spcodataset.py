@@ -246,12 +246,14 @@ class _Teaching(NamedTuple):
     extent: tuple[float, float]
 
 
-def _read_teaching(positions: Positions, positions_path: Path, sentences: Path,
+def _read_teaching(positions: Positions, positions_path: Path, sentences: Path | None,
                    labels: Path | None, names: Path | None, places: Path | None, units: str,
                    encoding: str | None) -> _Teaching:
     x, extent = in_metres(positions, units, positions_path)
     n = len(x)
-    alternatives = read_sentences(sentences, encoding)
+    # no sentences: the utterances are heard from lattices alone (an empty transcript each)
+    alternatives = (read_sentences(sentences, encoding) if sentences is not None
+                    else [("",)] * n)
     label_values = None if labels is None else read_indices(labels, encoding)
     place_values = None if places is None else read_indices(places, encoding, "place indices")
     for path, values in ((sentences, alternatives), (labels, label_values),
@@ -357,7 +359,7 @@ def load_spcodataset(path: str | os.PathLike, encoding: str | None = None,
                     places, alternatives, units, t.extent, (map_note,) if map_note else ())
 
 
-def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLike,
+def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLike | None,
                         labels: str | os.PathLike | None = None,
                         names: str | os.PathLike | None = None, *, units: str = "m",
                         encoding: str | None = None) -> SpCoData:
@@ -365,7 +367,8 @@ def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLi
 
     Args:
       positions: ``x, y`` | ``step, x, y`` | ``x, y, sin, cos`` | ``step, x, y, sin, cos``.
-      sentences: one utterance a line, words separated by spaces (alternatives by commas).
+      sentences: one utterance a line, words separated by spaces (alternatives by commas);
+        None where the utterances come as lattices (``spcoa learn --lattices``).
       labels: the concept label of each utterance (one a line, or comma-separated); without
         them there is nothing to score against.
       names: the place names, a line per label or per equal block of utterances (see
@@ -377,7 +380,7 @@ def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLi
     """
     positions_path = Path(positions)
     t = _read_teaching(read_positions(positions_path, encoding), positions_path,
-                       Path(sentences), None if labels is None else Path(labels),
+                       None if sentences is None else Path(sentences), None if labels is None else Path(labels),
                        None if names is None else Path(names), None, check_units(units),
                        encoding)
     place_names = () if t.naming is None else t.naming.place_names
@@ -391,8 +394,10 @@ def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLi
 
 def load_teaching(data: str | os.PathLike | None = None, *, positions=None, sentences=None,
                   labels=None, names=None, units: str | None = None,
-                  encoding: str | None = None) -> SpCoData:
-    """A dataset folder (``data``) or explicit files, as a command's options give them."""
+                  encoding: str | None = None, lattices: bool = False) -> SpCoData:
+    """A dataset folder (``data``) or explicit files, as a command's options give them; with
+    ``lattices`` (the utterances heard from a lattice folder) explicit files need no
+    sentences."""
     explicit = {"positions": positions, "sentences": sentences, "labels": labels, "names": names}
     if data is not None:
         given = [k for k, v in explicit.items() if v is not None]
@@ -400,9 +405,10 @@ def load_teaching(data: str | os.PathLike | None = None, *, positions=None, sent
             raise SpcoaError(f"a dataset folder or explicit files, not both (got --data and "
                              f"--{given[0]})", key=given[0])
         return load_spcodataset(data, encoding, units)
-    for key in ("positions", "sentences"):
+    for key in ("positions",) if lattices else ("positions", "sentences"):
         if explicit[key] is None:
-            raise SpcoaError("explicit files need --positions and --sentences", key=key)
+            raise SpcoaError("explicit files need --positions and --sentences (or --lattices)",
+                             key=key)
     return load_teaching_files(positions, sentences, labels, names, units=units or "m",
                                encoding=encoding)
 
