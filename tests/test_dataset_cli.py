@@ -43,6 +43,8 @@ def test_learn_from_explicit_files(tmp_path, capsys):
                         str(f / "s.txt"), "--labels", str(f / "l.txt"), "--names",
                         str(f / "n.txt"), *SHORT)
     assert code == 0 and {"ARI_C", "ARI_i", "PAR_name"} <= set(result)
+    vocab = {w for line in SENTENCES for w in line.split()}
+    assert result["names"] and all(n["kana"] in vocab for n in result["names"].values())
 
 
 def test_learn_refuses_an_implausible_unit(tmp_path, capsys):
@@ -124,3 +126,8 @@ def test_learn_from_a_real_lattice_folder(tmp_path, capsys, step30_path):
     assert result["lattice_folder"] == str(lattices) and "ARI_C" in result
     words = [w for ws in result["top_words"].values() for w in ws]
     assert words and all(isinstance(w, str) and w for w in words)
+    # each concept's name: its top word (romaji as segmented), also as kana, with p(w | l)
+    assert set(result["names"]) == set(result["top_words"])
+    for concept, name in result["names"].items():
+        assert name["romaji"] == result["top_words"][concept][0] and 0 < name["p"] <= 1
+        assert name["kana"] and all("\u3041" <= ch <= "\u30ff" for ch in name["kana"])

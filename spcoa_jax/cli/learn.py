@@ -20,6 +20,7 @@ from spcoa_jax.experiments.baselines import BASELINES, kmeans_report
 from spcoa_jax.experiments.config import MODELS
 from spcoa_jax.experiments.learning import (
     DIAGNOSTICS,
+    concept_names,
     learn_seeds,
     learning_warnings,
     model_spec,
@@ -140,6 +141,7 @@ def main(args: argparse.Namespace) -> int:
               "concepts_used": mean_std(scores["concepts_used"]),
               **{k: mean_std(scores[k]) for k in DIAGNOSTICS},
               "top_words": top_words(first, hyper.L, args.top),
+              "names": concept_names(first, hyper.L),
               "warnings": learning_warnings(scores),
               "per_seed": {k: scores[k] for k in ("ARI_C", "ARI_i", "concepts_used")
                            if scores[k]}}

@@ -17,6 +17,7 @@ from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, FIXED, HyperPrior
 from spcoa_jax.experiments.teaching import Teaching, ari_against, place_name_par
 from spcoa_jax.speech.corpus import TRANSCRIPTS, Corpus, heard_corpus
+from spcoa_jax.speech.syllables import syllables_to_kana, syllables_to_romaji
 
 
 def model_spec(model: str, hyper: Hyper = Hyper(), *, words: str = ModelSpec().words,
@@ -147,9 +148,27 @@ def learning_warnings(scores: dict) -> list[str]:
     return out
 
 
+def concept_names(learned: SeedLearned, L: int) -> dict[int, dict]:
+    """Per concept that holds a datum with words, its name: the word of highest p(w | C = l, Θ) (under the
+    switch models, of the concept words' W_l), as kana and romaji, with that probability."""
+    log_W, corpus = np.asarray(learned.state.theta.log_W), learned.corpus
+    names = {}
+    for l in _concepts_heard(learned, L):
+        j = int(np.argmax(log_W[l]))
+        word = corpus.syllables[j]
+        names[int(l)] = {"kana": syllables_to_kana(word), "romaji": syllables_to_romaji(word),
+                         "p": float(np.exp(log_W[l, j]))}
+    return names
+
+
 def top_words(learned: SeedLearned, L: int, top: int) -> dict[int, list[str]]:
-    """Per concept that holds a datum, its ``top`` most probable words."""
-    s, corpus = learned.state, learned.corpus
-    counts = np.asarray(jax.nn.one_hot(s.C, L).T @ corpus.O)
-    return {int(l): [corpus.vocab[j] for j in np.argsort(-np.asarray(s.theta.log_W[l]))[:top]]
-            for l in np.flatnonzero(counts.sum(1) > 0)}
+    """Per concept that holds a datum with words, its ``top`` most probable words."""
+    log_W, vocab = np.asarray(learned.state.theta.log_W), learned.corpus.vocab
+    return {int(l): [vocab[j] for j in np.argsort(-log_W[l])[:top]]
+            for l in _concepts_heard(learned, L)}
+
+
+def _concepts_heard(learned: SeedLearned, L: int) -> np.ndarray:
+    """The concepts that hold a datum with at least one word."""
+    counts = np.asarray(jax.nn.one_hot(learned.state.C, L).T @ learned.corpus.O)
+    return np.flatnonzero(counts.sum(1) > 0)
