@@ -131,3 +131,20 @@ def test_learn_from_a_real_lattice_folder(tmp_path, capsys, step30_path):
     for concept, name in result["names"].items():
         assert name["romaji"] == result["top_words"][concept][0] and 0 < name["p"] <= 1
         assert name["kana"] and all("\u3041" <= ch <= "\u30ff" for ch in name["kana"])
+
+
+def test_learn_reads_sentences_in_romaji_as_segment_writes_them(tmp_path, capsys):
+    """What ``spcoa segment --out`` writes (romaji words) is read as the kana it spells, and
+    the JSON says so; a file of both scripts is refused at the line where they meet."""
+    f = _files(tmp_path)
+    kana = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
+                str(f / "s.txt"), *SHORT)[1]
+    (f / "r.txt").write_text("koko wa daidokoro\ndaidokoro desu\ngeNkaN desu\nkoko wa geNkaN\n")
+    code, romaji = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
+                        str(f / "r.txt"), *SHORT)
+    assert code == 0 and any("romaji" in n for n in romaji["notes"])
+    assert romaji["top_words"] == kana["top_words"] and romaji["names"] == kana["names"]
+    (f / "m.txt").write_text("koko wa daidokoro\nだいどころ です\ngeNkaN desu\nkoko wa geNkaN\n")
+    code, err = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
+                     str(f / "m.txt"), *SHORT)
+    assert code == 2 and "m.txt" in err and "line 2" in err and "not both" in err

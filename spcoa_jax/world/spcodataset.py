@@ -18,6 +18,7 @@ import numpy as np
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.robot.sensor import RangeSensor
+from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
 from spcoa_jax.world import sigverse
 from spcoa_jax.world.ros_map import load_ros_map
 from spcoa_jax.world.stream import Stream
@@ -142,17 +143,32 @@ def in_metres(positions: Positions, units: str, path: Path) -> tuple[np.ndarray,
     return x, extent
 
 
-def read_sentences(path: Path, encoding: str | None = None) -> tuple[tuple[str, ...], ...]:
-    """Per utterance its transcriptions, comma-separated on one line (a trailing comma ends
-    none); words separated by single spaces."""
-    out = []
+ROMAJI_NOTE = "sentences read as romaji (as spcoa segment --out writes them), turned into kana"
+
+
+def read_sentences(path: Path, encoding: str | None = None
+                   ) -> tuple[tuple[tuple[str, ...], ...], bool]:
+    """(per utterance its transcriptions, comma-separated on one line (a trailing comma ends
+    none), words separated by single spaces; whether the file was romaji). Kana as the
+    datasets write them, or romaji as ``spcoa segment --out`` does (ASCII words, each spelled
+    into syllables and written as kana; a file of both is an error)."""
+    out, romaji_lines, kana_line = [], 0, None
     for number, line in numbered_lines(path, encoding):
         alts = tuple(" ".join(a.split()) for a in line.split(",") if a.strip())
         if not alts:
             raise SpcoaError("expected a transcript (words separated by spaces)", path=path,
                              line=number)
+        if all(a.isascii() for a in alts):
+            romaji_lines += 1
+            alts = tuple(" ".join(syllables_to_kana(romaji_to_syllables(w, path=path, line=number))
+                                  for w in a.split()) for a in alts)
+        elif kana_line is None:
+            kana_line = number
+        if romaji_lines and kana_line is not None:
+            raise SpcoaError("expected every transcript in kana or every one in romaji, not both",
+                             path=path, line=max(number, kana_line))
         out.append(alts)
-    return tuple(out)
+    return tuple(out), romaji_lines > 0
 
 
 def read_indices(path: Path, encoding: str | None = None, what: str = "labels") -> np.ndarray:
@@ -244,6 +260,7 @@ class _Teaching(NamedTuple):
     places: np.ndarray | None
     naming: Naming | None
     extent: tuple[float, float]
+    notes: tuple[str, ...] = ()
 
 
 def _read_teaching(positions: Positions, positions_path: Path, sentences: Path | None,
@@ -252,8 +269,8 @@ def _read_teaching(positions: Positions, positions_path: Path, sentences: Path |
     x, extent = in_metres(positions, units, positions_path)
     n = len(x)
     # no sentences: the utterances are heard from lattices alone (an empty transcript each)
-    alternatives = (read_sentences(sentences, encoding) if sentences is not None
-                    else [("",)] * n)
+    alternatives, romaji = (read_sentences(sentences, encoding) if sentences is not None
+                            else ([("",)] * n, False))
     label_values = None if labels is None else read_indices(labels, encoding)
     place_values = None if places is None else read_indices(places, encoding, "place indices")
     for path, values in ((sentences, alternatives), (labels, label_values),
@@ -267,7 +284,8 @@ def _read_teaching(positions: Positions, positions_path: Path, sentences: Path |
             raise SpcoaError("names are given per label: the labels file is needed too",
                              path=names)
         naming = assign_names(read_name_lines(names, encoding), label_values, place_values, names)
-    return _Teaching(x, positions.steps, alternatives, label_values, place_values, naming, extent)
+    return _Teaching(x, positions.steps, alternatives, label_values, place_values, naming, extent,
+                     (ROMAJI_NOTE,) if romaji else ())
 
 
 def _first_present(folder: Path, names: tuple[str, ...]) -> Path:
@@ -356,7 +374,8 @@ def load_spcodataset(path: str | os.PathLike, encoding: str | None = None,
         sensor = sigverse.sigverse_sensor(ranges.shape[1])
     return SpCoData(t.x, x_true, teach_steps, tuple(a[0] for a in alternatives), labels,
                     t.naming.place_names, place_codes, grid, stream, odom, controls, sensor,
-                    places, alternatives, units, t.extent, (map_note,) if map_note else ())
+                    places, alternatives, units, t.extent,
+                    ((map_note,) if map_note else ()) + t.notes)
 
 
 def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLike | None,
@@ -379,17 +398,16 @@ def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLi
       ``SpCoData`` without map, stream or true positions.
     """
     positions_path = Path(positions)
-    t = _read_teaching(read_positions(positions_path, encoding), positions_path,
-                       None if sentences is None else Path(sentences), None if labels is None else Path(labels),
-                       None if names is None else Path(names), None, check_units(units),
-                       encoding)
+    optional = [None if p is None else Path(p) for p in (sentences, labels, names)]
+    t = _read_teaching(read_positions(positions_path, encoding), positions_path, *optional, None,
+                       check_units(units), encoding)
     place_names = () if t.naming is None else t.naming.place_names
     places = (t.naming.line_of.astype(np.int32) if t.naming is not None
               and t.naming.rule == "block" else None)
     teach_steps = None if t.steps is None else (t.steps - 1).astype(np.int32)
     return SpCoData(t.x, None, teach_steps, tuple(a[0] for a in t.alternatives), t.labels,
                     place_names, None, None, None, None, None, None, places, t.alternatives,
-                    units, t.extent, ())
+                    units, t.extent, t.notes)
 
 
 def load_teaching(data: str | os.PathLike | None = None, *, positions=None, sentences=None,
