@@ -135,7 +135,7 @@ def test_learn_from_a_real_lattice_folder(tmp_path, capsys, step30_path):
 
 def test_learn_reads_sentences_in_romaji_as_segment_writes_them(tmp_path, capsys):
     """What ``spcoa segment --out`` writes (romaji words) is read as the kana it spells, and
-    the JSON says so; a file of both scripts is refused at the line where they meet."""
+    the JSON says so; a file of both scripts is refused, naming where they meet."""
     f = _files(tmp_path)
     kana = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
                 str(f / "s.txt"), *SHORT)[1]
@@ -147,4 +147,4 @@ def test_learn_reads_sentences_in_romaji_as_segment_writes_them(tmp_path, capsys
     (f / "m.txt").write_text("koko wa daidokoro\nだいどころ です\ngeNkaN desu\nkoko wa geNkaN\n")
     code, err = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
                      str(f / "m.txt"), *SHORT)
-    assert code == 2 and "m.txt" in err and "line 2" in err and "not both" in err
+    assert code == 2 and "m.txt" in err and "utterance 2" in err and "not both" in err

@@ -31,6 +31,7 @@ from spcoa_jax.experiments.teaching import dataset_teaching, world_teaching
 from spcoa_jax.speech.corpus import TRANSCRIPTS
 from spcoa_jax.speech.lattice_folder import FORMATS, corpus_report, read_lattice_folder
 from spcoa_jax.speech.segment import METHODS
+from spcoa_jax.speech.syllables import ROMAJI_NOTE, kana_sentences
 from spcoa_jax.world.scenario import make_trial
 from spcoa_jax.world.spcodataset import UNITS, load_teaching, position_report
 
@@ -99,6 +100,9 @@ def _teaching(args):
     data = load_teaching(args.data, positions=args.positions, sentences=args.sentences,
                          labels=args.labels, names=args.names, units=args.units,
                          encoding=args.encoding, lattices=args.lattices is not None)
+    sentences, romaji = kana_sentences(data.sentences, args.sentences or args.data)
+    if romaji:  # what spcoa segment --out writes, read as the kana it spells
+        data = data._replace(sentences=sentences, notes=data.notes + (ROMAJI_NOTE,))
     teaching = dataset_teaching(data)
     report = position_report(data)
     lattices = None

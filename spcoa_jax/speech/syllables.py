@@ -109,3 +109,23 @@ def romaji_to_syllables(text: str, *, path=None, line=None) -> list[int]:
 
 def syllables_to_phonemes(word) -> list[str]:
     return [p for s in word for p in PHONEMES[s]]
+
+
+ROMAJI_NOTE = "sentences read as romaji (as spcoa segment --out writes them), turned into kana"
+
+
+def kana_sentences(sentences, path=None) -> tuple[tuple[str, ...], bool]:
+    """(the sentences as spaced kana, whether they were romaji): kana as the datasets write
+    them, or romaji as ``spcoa segment --out`` does (ASCII words, each spelled into syllables
+    and written as kana). A set of both scripts is an error naming the utterance where they
+    meet; an empty sentence (no transcript) is either."""
+    romaji = [bool(s) and s.isascii() for s in sentences]
+    kana = [bool(s) and not r for s, r in zip(sentences, romaji)]
+    if any(romaji) and any(kana):
+        t = max(romaji.index(True), kana.index(True))
+        raise SpcoaError(f"expected every sentence in kana or every one in romaji, not both "
+                         f"(utterance {t + 1} is in the other script)", path=path)
+    if not any(romaji):
+        return tuple(sentences), False
+    return tuple(" ".join(syllables_to_kana(romaji_to_syllables(w, path=path, line=t + 1))
+                          for w in s.split()) for t, s in enumerate(sentences)), True

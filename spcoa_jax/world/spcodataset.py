@@ -18,7 +18,6 @@ import numpy as np
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.robot.sensor import RangeSensor
-from spcoa_jax.speech.syllables import romaji_to_syllables, syllables_to_kana
 from spcoa_jax.world import sigverse
 from spcoa_jax.world.ros_map import load_ros_map
 from spcoa_jax.world.stream import Stream
@@ -143,32 +142,17 @@ def in_metres(positions: Positions, units: str, path: Path) -> tuple[np.ndarray,
     return x, extent
 
 
-ROMAJI_NOTE = "sentences read as romaji (as spcoa segment --out writes them), turned into kana"
-
-
-def read_sentences(path: Path, encoding: str | None = None
-                   ) -> tuple[tuple[tuple[str, ...], ...], bool]:
-    """(per utterance its transcriptions, comma-separated on one line (a trailing comma ends
-    none), words separated by single spaces; whether the file was romaji). Kana as the
-    datasets write them, or romaji as ``spcoa segment --out`` does (ASCII words, each spelled
-    into syllables and written as kana; a file of both is an error)."""
-    out, romaji_lines, kana_line = [], 0, None
+def read_sentences(path: Path, encoding: str | None = None) -> tuple[tuple[str, ...], ...]:
+    """Per utterance its transcriptions, comma-separated on one line (a trailing comma ends
+    none); words separated by single spaces."""
+    out = []
     for number, line in numbered_lines(path, encoding):
         alts = tuple(" ".join(a.split()) for a in line.split(",") if a.strip())
         if not alts:
             raise SpcoaError("expected a transcript (words separated by spaces)", path=path,
                              line=number)
-        if all(a.isascii() for a in alts):
-            romaji_lines += 1
-            alts = tuple(" ".join(syllables_to_kana(romaji_to_syllables(w, path=path, line=number))
-                                  for w in a.split()) for a in alts)
-        elif kana_line is None:
-            kana_line = number
-        if romaji_lines and kana_line is not None:
-            raise SpcoaError("expected every transcript in kana or every one in romaji, not both",
-                             path=path, line=max(number, kana_line))
         out.append(alts)
-    return tuple(out), romaji_lines > 0
+    return tuple(out)
 
 
 def read_indices(path: Path, encoding: str | None = None, what: str = "labels") -> np.ndarray:
@@ -260,7 +244,6 @@ class _Teaching(NamedTuple):
     places: np.ndarray | None
     naming: Naming | None
     extent: tuple[float, float]
-    notes: tuple[str, ...] = ()
 
 
 def _read_teaching(positions: Positions, positions_path: Path, sentences: Path | None,
@@ -269,8 +252,8 @@ def _read_teaching(positions: Positions, positions_path: Path, sentences: Path |
     x, extent = in_metres(positions, units, positions_path)
     n = len(x)
     # no sentences: the utterances are heard from lattices alone (an empty transcript each)
-    alternatives, romaji = (read_sentences(sentences, encoding) if sentences is not None
-                            else ([("",)] * n, False))
+    alternatives = (read_sentences(sentences, encoding) if sentences is not None
+                    else [("",)] * n)
     label_values = None if labels is None else read_indices(labels, encoding)
     place_values = None if places is None else read_indices(places, encoding, "place indices")
     for path, values in ((sentences, alternatives), (labels, label_values),
@@ -284,8 +267,7 @@ def _read_teaching(positions: Positions, positions_path: Path, sentences: Path |
             raise SpcoaError("names are given per label: the labels file is needed too",
                              path=names)
         naming = assign_names(read_name_lines(names, encoding), label_values, place_values, names)
-    return _Teaching(x, positions.steps, alternatives, label_values, place_values, naming, extent,
-                     (ROMAJI_NOTE,) if romaji else ())
+    return _Teaching(x, positions.steps, alternatives, label_values, place_values, naming, extent)
 
 
 def _first_present(folder: Path, names: tuple[str, ...]) -> Path:
@@ -374,8 +356,7 @@ def load_spcodataset(path: str | os.PathLike, encoding: str | None = None,
         sensor = sigverse.sigverse_sensor(ranges.shape[1])
     return SpCoData(t.x, x_true, teach_steps, tuple(a[0] for a in alternatives), labels,
                     t.naming.place_names, place_codes, grid, stream, odom, controls, sensor,
-                    places, alternatives, units, t.extent,
-                    ((map_note,) if map_note else ()) + t.notes)
+                    places, alternatives, units, t.extent, (map_note,) if map_note else ())
 
 
 def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLike | None,
@@ -407,7 +388,7 @@ def load_teaching_files(positions: str | os.PathLike, sentences: str | os.PathLi
     teach_steps = None if t.steps is None else (t.steps - 1).astype(np.int32)
     return SpCoData(t.x, None, teach_steps, tuple(a[0] for a in t.alternatives), t.labels,
                     place_names, None, None, None, None, None, None, places, t.alternatives,
-                    units, t.extent, t.notes)
+                    units, t.extent, ())
 
 
 def load_teaching(data: str | os.PathLike | None = None, *, positions=None, sentences=None,
