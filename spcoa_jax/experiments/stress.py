@@ -115,17 +115,21 @@ def stressed(teaching: Teaching, grid, point: str, seed: int) -> Teaching:
 
 
 def base_teaching(name: str):
-    """(seed → the unstressed teaching, its map) of a dataset folder or a built-in world."""
+    """seed → (the unstressed teaching, its map) of a dataset folder or a built-in world (a
+    world's trial generated once for both)."""
     if name in WORLDS:
-        return (lambda seed: world_teaching(make_trial(name, seed))), (
-            lambda seed: make_trial(name, seed).grid)
+        def trial_of(seed):
+            trial = make_trial(name, seed)
+            return world_teaching(trial), trial.grid
+
+        return trial_of
     folder = Path(name) if Path(name).is_dir() else data_root() / "SpCoDataset" / name
     if not folder.is_dir():
         raise SpcoaError(f"stress dataset {name!r}: no folder {folder} (a SpCoDataset folder "
                          f"name, a path, or one of {WORLDS})", key="stress.datasets")
     data = load_teaching(folder)
     teaching = dataset_teaching(data)
-    return (lambda seed: teaching), (lambda seed: data.grid)
+    return lambda seed: (teaching, data.grid)
 
 
 def _spec(model: str, hyper: Hyper):
@@ -157,14 +161,14 @@ def run_stress(stress: Stress, out: Path, chains: int, iterations: int,
     done = {(r["dataset"], r["point"], r["condition"], r["trial"]) for r in records}
     seeds = range(stress.first_seed, stress.first_seed + stress.seeds)
     for name in stress.datasets:
-        teaching_of, grid_of = base_teaching(name)
+        teaching_of = base_teaching(name)
         for point in stress.points:
             for seed in seeds:
                 teaching = None
                 for model in stress.models:
                     if (name, point, model, seed) in done:
                         continue
-                    teaching = teaching or stressed(teaching_of(seed), grid_of(seed), point, seed)
+                    teaching = teaching or stressed(*teaching_of(seed), point, seed)
                     record = {"trial": seed, "condition": model, "dataset": name, "point": point,
                               "ARI_C": score_one(teaching, model, seed, chains, iterations)}
                     append_line(results, record)

@@ -253,7 +253,7 @@ def _read_teaching(positions: Positions, positions_path: Path, sentences: Path |
     n = len(x)
     # no sentences: the utterances are heard from lattices alone (an empty transcript each)
     alternatives = (read_sentences(sentences, encoding) if sentences is not None
-                    else [("",)] * n)
+                    else (("",),) * n)
     label_values = None if labels is None else read_indices(labels, encoding)
     place_values = None if places is None else read_indices(places, encoding, "place indices")
     for path, values in ((sentences, alternatives), (labels, label_values),
