@@ -27,6 +27,11 @@ _all, __getattr__, __dir__ = exports(__name__, {
     "spcoa_jax.concepts": ["Hyper", "HyperPrior", "ModelSpec", "Theta", "FitResult", "fit",
                            "fit_dpm", "selected_state",
                            "concepts_used", "log_p_O_given_x", "save_theta", "load_theta"],
+    # navigation to a spoken place name
+    "spcoa_jax.navigate.costmap": ["nav_grid"],
+    "spcoa_jax.navigate.plan": ["plan_paths"],
+    "spcoa_jax.navigate.viterbi": ["viterbi"],
+    "spcoa_jax.navigate.evaluate": ["evaluate"],
     "spcoa_jax.metrics": ["ari", "par_batch", "name_par", "localization_error", "ear"],
     # experiments
     "spcoa_jax.experiments": ["Teaching", "dataset_teaching", "world_teaching", "load_config",

@@ -1,4 +1,5 @@
-"""The paper's figures (Figs. 4-8, 10, 11) from a ``spcoa run`` folder (``spcoa plot DIR``).
+"""The paper's figures (Figs. 4-8, 10, 11) from a ``spcoa run`` folder, and a plan's figure from
+a ``spcoa navigate --out`` folder (``spcoa plot DIR``).
 
 One function per figure; each takes a :class:`ResultFolder`, reads only the files it needs and
 returns a matplotlib ``Figure`` (drawn without pyplot, so no global state and no display).
@@ -26,6 +27,7 @@ from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.results import BASELINE
 from spcoa_jax.metrics import EAR_THRESHOLD_M
+from spcoa_jax.navigate.store import NAVIGATION_JSON, NAVIGATION_NPZ
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
 SEGMENTATIONS = {"lattice": "latticelm", "nbest1": "1-best NPYLM", "bos": "BoS"}
@@ -186,6 +188,11 @@ def _map(folder: ResultFolder) -> _Map:
     _expect(occ.ndim == 2 and min(occ.shape) > 0, "a non-empty [H, W] grid", path, "occupancy")
     _expect(res > 0, "a positive cell size in metres", path, "resolution")
     _expect(origin.size == 3, "the pose (x, y, yaw) of the lower-left corner", path, "origin")
+    return _grid_map(occ, res, origin)
+
+
+def _grid_map(occ: np.ndarray, res: float, origin: np.ndarray) -> _Map:
+    """The map drawn from cell [0, 0] at ``origin``, viewed around its free space."""
     h, w = occ.shape
     extent = (origin[0], origin[0] + w * res, origin[1], origin[1] + h * res)
     rows, cols = np.nonzero(occ < _FREE_THRESH)
@@ -502,6 +509,43 @@ def fig11_particles(folder: ResultFolder) -> Figure:
     return fig
 
 
+def fig_navigation(folder: ResultFolder) -> Figure:
+    """A plan of ``spcoa navigate --out``: the planning grid, the goal density p(x | S, Θ) of the
+    command, the goal concept's position distributions (2σ ellipses, line width ∝ φ_lk) and the
+    path from its start (circle) to its end (star)."""
+    path = folder.root / NAVIGATION_NPZ
+    z = _npz(path, ("free", "resolution", "origin", "path", "log_goal", "mu", "Sigma", "phi"))
+    free, res, origin = z["free"].astype(bool), float(z["resolution"]), np.ravel(z["origin"])
+    _expect(free.ndim == 2 and z["log_goal"].shape == free.shape,
+            "free [H, W] and log_goal [H, W] of one grid", path, "log_goal")
+    xy = z["path"]
+    _expect(xy.ndim == 2 and xy.shape[1] == 2 and len(xy) > 0, "a path [n, 2] in metres", path,
+            "path")
+    result = _json(folder.root / NAVIGATION_JSON)
+    grid = _grid_map((~free).astype(np.float32), res, origin)
+    fig = Figure(figsize=(_panel_width(grid, 6.0) + 2.2, 6.6), layout="constrained")
+    ax = fig.add_subplot()
+    _draw_map(ax, grid)
+    log_goal = z["log_goal"]
+    density = np.exp(log_goal - np.max(log_goal[np.isfinite(log_goal)], initial=0.0))
+    shown = ax.imshow(np.ma.masked_less(density, 1e-3), cmap="Oranges", origin="lower",
+                      extent=grid.extent, alpha=0.7, vmin=0.0, vmax=1.0, interpolation="nearest")
+    fig.colorbar(shown, ax=ax, shrink=0.6, label="p(x | words) / max")
+    for mu, Sigma, phi in zip(z["mu"], z["Sigma"], z["phi"]):
+        ax.add_patch(ellipse(mu, Sigma, fill=False, ec="tab:red", lw=0.5 + 3.0 * float(phi),
+                             zorder=4))
+    ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=2.0, zorder=5, label="path")
+    ax.plot(*xy[0], "o", color="tab:blue", ms=8, zorder=6, label="start")
+    ax.plot(*xy[-1], "*", color="tab:red", ms=14, zorder=6, label="end")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    name = result.get("name", {})
+    said = " ".join(display_word(w) for w in str(result.get("said", "")).split())
+    ax.set_title(f"'{said}' → concept {result.get('goal_concept', '?')} "
+                 f"({display_word(name.get('romaji', '?'))}), {result.get('method', '')}, "
+                 f"{result.get('length_m', float('nan')):.1f} m", fontsize=10)
+    return fig
+
+
 FIGURES = {
     "fig4_concepts": fig4_concepts,
     "fig5_words": fig5_words,
@@ -510,7 +554,9 @@ FIGURES = {
     "fig8_localization": fig8_localization,
     "fig11_particles": fig11_particles,
 }
-"""Figure name (the PNG's file name) -> the function that draws it."""
+"""Figure name (the PNG's file name) -> the function that draws it, for a ``spcoa run`` folder."""
+NAVIGATION_FIGURES = {"navigation": fig_navigation}
+"""The same for a ``spcoa navigate --out`` folder (one that holds ``navigation.npz``)."""
 
 
 def save_png(fig: Figure, path: Path, dpi: int = 150) -> Path:
@@ -533,17 +579,19 @@ def render(root, out=None, figures=None, trial: int = 0, condition: str | None =
     """
     root = Path(root)
     if not root.is_dir():
-        raise SpcoaError("expected a result folder written by 'spcoa run --out'", path=root)
+        raise SpcoaError("expected a result folder written by 'spcoa run --out' or "
+                         "'spcoa navigate --out'", path=root)
+    kinds = NAVIGATION_FIGURES if (root / NAVIGATION_NPZ).is_file() else FIGURES
     for name in figures or ():
-        if name not in FIGURES:
-            raise SpcoaError(f"unknown figure {name!r}, expected one of {', '.join(FIGURES)}",
-                             key="figure")
+        if name not in kinds:
+            raise SpcoaError(f"unknown figure {name!r} for this folder, expected one of "
+                             f"{', '.join(kinds)}", key="figure")
     folder = ResultFolder(root, trial, condition)
     out = Path(out) if out is not None else root / "figures"
     written, skipped = {}, {}
-    for name in figures or FIGURES:
+    for name in figures or kinds:
         try:
-            fig = FIGURES[name](folder)
+            fig = kinds[name](folder)
         except SpcoaError as err:
             if figures:
                 raise

@@ -126,6 +126,8 @@ def test_learn_from_a_real_lattice_folder(tmp_path, capsys, step30_path):
     assert result["lattice_folder"] == str(lattices) and "ARI_C" in result
     words = [w for ws in result["top_words"].values() for w in ws]
     assert words and all(isinstance(w, str) and w for w in words)
+    # the words come with syllable features, which are never a concept's word or name
+    assert result["syllable_features"] is True and not any(w.startswith("#") for w in words)
     # each concept's name: its top word (romaji as segmented), also as kana, with p(w | l)
     assert set(result["names"]) == set(result["top_words"])
     for concept, name in result["names"].items():

@@ -12,7 +12,6 @@ import pytest
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments import config as cfg
-from spcoa_jax.experiments.hearing import UNKNOWN_LOG_P, parse_words
 from spcoa_jax.experiments.results import (
     Progress,
     append_line,
@@ -21,6 +20,7 @@ from spcoa_jax.experiments.results import (
     summarize,
     summary_markdown,
 )
+from spcoa_jax.speech.reading import UNKNOWN_LOG_P, parse_words
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

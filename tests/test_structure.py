@@ -80,7 +80,7 @@ def test_every_public_name_resolves():
 
     for package in ["spcoa_jax", "spcoa_jax.robot", "spcoa_jax.world", "spcoa_jax.localize",
                     "spcoa_jax.speech", "spcoa_jax.concepts", "spcoa_jax.experiments",
-                    "spcoa_jax.metrics"]:
+                    "spcoa_jax.metrics", "spcoa_jax.navigate"]:
         module = importlib.import_module(package)
         missing = [n for n in module.__all__ if not hasattr(module, n)]
         assert not missing, f"{package}.__all__ names what it lacks: {missing}"
@@ -103,5 +103,7 @@ def test_a_public_function_named_like_its_module_stays_the_function():
     # once spcoa_jax.localize.mcl (the module) is imported, the import system binds "mcl" in
     # the subpackage to the module; the top-level name must still be the function
     code = ("import spcoa_jax.localize.mcl, spcoa_jax.speech.segment, spcoa_jax as sp; "
-            "assert callable(sp.mcl) and callable(sp.segment) and callable(sp.fit)")
+            "import spcoa_jax.navigate.viterbi; "
+            "assert callable(sp.mcl) and callable(sp.segment) and callable(sp.fit) "
+            "and callable(sp.viterbi)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0

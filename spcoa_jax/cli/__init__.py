@@ -24,6 +24,7 @@ COMMANDS = {
     "segment": ("spcoa_jax.cli.segment", "unsupervised word discovery and PAR"),
     "learn": ("spcoa_jax.cli.learn", "learn spatial concepts (Gibbs over many chains)"),
     "run": ("spcoa_jax.cli.run", "config-driven multi-trial sweeps"),
+    "navigate": ("spcoa_jax.cli.navigate", "plan a path to a spoken place name (Viterbi, A*)"),
     "plot": ("spcoa_jax.cli.plot", "the paper's figures from a result folder"),
     "bench": ("spcoa_jax.cli.bench", "benchmarks that print one JSON line"),
 }

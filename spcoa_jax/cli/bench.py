@@ -20,6 +20,7 @@ from spcoa_jax.concepts.bench import gibbs_throughput
 from spcoa_jax.concepts.fit import WORD_MODES
 from spcoa_jax.concepts.gibbs import SAMPLERS
 from spcoa_jax.localize.bench import mcl_throughput
+from spcoa_jax.navigate.bench import navigate_throughput
 from spcoa_jax.speech.bench import segment_throughput
 from spcoa_jax.speech.segment import TYPE_MOVES
 
@@ -67,6 +68,17 @@ def _gibbs_options(p: argparse.ArgumentParser) -> None:
                    help="record each sweep's log joint and number of concepts (spcoa learn's R̂)")
 
 
+def _navigate_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", default=None,
+                   help="a dataset folder whose map is planned on (default: the built-in floor)")
+    p.add_argument("--resolution", type=float, default=0.1, help="planning cell size (m)")
+    p.add_argument("--horizon", type=int, default=200, help="steps T of a Viterbi path")
+    p.add_argument("--map-scale", type=int, default=1, help="tile the map S x S")
+    p.add_argument("--commands", type=int, default=8, help="goal densities planned at once")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--connectivity", type=int, default=8, choices=(4, 8))
+
+
 BENCHMARKS = {
     "mcl": (mcl_throughput, _mcl_options,
             "MCL throughput: the likelihood-field model in the full MCL scan on the built-in room"),
@@ -74,6 +86,8 @@ BENCHMARKS = {
                 "utterance-iterations per second of the lattice word discovery"),
     "gibbs": (gibbs_throughput, _gibbs_options,
               "Gibbs chain-iterations per second on synthetic data"),
+    "navigate": (navigate_throughput, _navigate_options,
+                 "seconds of a T-step Viterbi path over every free cell, and of A*"),
 }
 """Benchmark name → (its function, its options, help)."""
 

@@ -56,6 +56,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "NNN.fst, isyms.txt, fstlist.txt), one per teaching position")
     parser.add_argument("--lattice-format", default="auto", choices=FORMATS,
                         help="which lattice files to read where both are present")
+    parser.add_argument("--syllable-features", action=argparse.BooleanOptionalAction,
+                        default=True,
+                        help="with lattice or nbest1 words, also count each utterance's "
+                             "syllables (its best path's), so that a name segmented in "
+                             "different ways still shares evidence (default on)")
     parser.add_argument("--segment-iterations", type=int, default=100,
                         help="sweeps of the word segmentation (lattice, nbest1)")
     parser.add_argument("--model", default="spcoa", choices=MODELS)
@@ -130,6 +135,7 @@ def main(args: argparse.Namespace) -> int:
     hyper = spec.hyper
     scores, first = learn_seeds(teaching_of, args.seeds, spec, seed_offset=args.seed_offset,
                                 speech=args.words, lattices=lattices,
+                                syllable_features=args.syllable_features,
                                 segment_iterations=args.segment_iterations, chains=args.chains,
                                 iterations=args.iterations, anneal=args.anneal,
                                 select=args.select, trace=True)
@@ -138,6 +144,7 @@ def main(args: argparse.Namespace) -> int:
               "iterations": args.iterations,
               "data": args.data or args.positions or f"world:{args.world}", **report,
               **({"lattice_folder": str(args.lattices)} if lattices is not None else {}),
+              "syllable_features": args.syllable_features and args.words in ("lattice", "nbest1"),
               "word_selection": spec.words, "sampler": spec.sampler,
               "split_merge": spec.split_merge, "switch_start": spec.switch_start,
               "hyper_prior": [k for k, v in spec.prior._asdict().items() if v is not None],
@@ -156,6 +163,7 @@ def main(args: argparse.Namespace) -> int:
     if args.out:
         save_theta(args.out, first.state.theta, first.corpus.vocab, hyper,
                    {"word_weights": np.asarray(first.fit.word_weights).tolist(),
+                    "word_counts": np.asarray(first.corpus.O).sum(0).tolist(),
                     "model": args.model, "words": args.words})
         result["out"] = str(args.out)
     for warning in result["warnings"]:

@@ -4,23 +4,13 @@ each written to a temporary file first and renamed, so a reader never sees half 
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
+from spcoa_jax.atomic import save_npz_atomic, write_atomic
 from spcoa_jax.concepts.hyper import Hyper, Theta
 from spcoa_jax.errors import SpcoaError
-
-
-def _atomic(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
 
 OPTIONAL = ("log_W0", "log_lambda")
 
@@ -30,9 +20,9 @@ def save_theta(folder, theta: Theta, vocab, hyper: Hyper, extra: dict | None = N
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     arrays = {k: np.asarray(v) for k, v in theta._asdict().items() if v is not None}
-    _atomic(folder / "theta.npz", lambda f: np.savez(f, **arrays))
+    save_npz_atomic(folder / "theta.npz", **arrays)
     meta = {"vocab": list(vocab), "hyper": hyper._asdict(), **(extra or {})}
-    _atomic(folder / "theta.json", lambda f: f.write(json.dumps(meta, ensure_ascii=False).encode()))
+    write_atomic(folder / "theta.json", json.dumps(meta, ensure_ascii=False).encode())
 
 
 def load_theta(folder):

@@ -14,15 +14,13 @@ import numpy as np
 
 from spcoa_jax.speech.lattice import best_path
 from spcoa_jax.speech.par import par_batch
+from spcoa_jax.speech.reading import parse_words
 from spcoa_jax.speech.recognizer import channel, recognize
 from spcoa_jax.speech.segment import METHODS, Segmentation, segment
 from spcoa_jax.speech.syllables import kana_to_syllables, romaji_to_syllables
 
 # Stage numbers folded into a trial's key.
 WORLD, SMOOTH, RECOGNIZE, SEGMENT, FIT, HEAR, LOCALIZE = range(7)
-
-UNKNOWN_LOG_P = float(np.log(1e-4))
-"""Log-probability of a heard syllable that no learned word covers (it is skipped)."""
 
 
 class Heard(NamedTuple):
@@ -33,31 +31,6 @@ class Heard(NamedTuple):
     par_sentence: float
     test_words: tuple                # per test utterance, its learned words (romaji, spaced)
     seconds: float
-
-
-def parse_words(syllables, word_syllables, counts) -> list[int]:
-    """The most probable split of a syllable string into learned words (a unigram over their
-    corpus counts; a syllable no word covers is skipped at :data:`UNKNOWN_LOG_P`): the
-    recognizer with the learned word dictionary, as the paper's test-time recognition."""
-    log_p = np.log(np.maximum(counts, 1e-12) / max(float(np.sum(counts)), 1e-12))
-    index = {w: j for j, w in enumerate(word_syllables) if counts[j] > 0}
-    longest = max((len(w) for w in index), default=1)
-    n = len(syllables)
-    best = np.full(n + 1, -np.inf)
-    best[0] = 0.0
-    back: list[tuple[int, int]] = [(0, -1)] * (n + 1)
-    for end in range(1, n + 1):
-        best[end], back[end] = best[end - 1] + UNKNOWN_LOG_P, (end - 1, -1)
-        for start in range(max(0, end - longest), end):
-            j = index.get(tuple(syllables[start:end]))
-            if j is not None and best[start] + log_p[j] > best[end]:
-                best[end], back[end] = best[start] + log_p[j], (start, j)
-    words, end = [], n
-    while end > 0:
-        end, j = back[end]
-        if j >= 0:
-            words.append(j)
-    return words[::-1]
 
 
 def hear(config, key, inp, methods) -> dict[str, Heard]:

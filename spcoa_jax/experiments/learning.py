@@ -92,11 +92,12 @@ def _rhat(trace) -> float:
 
 def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelSpec, *,
                 seed_offset: int = 0, speech: str = TRANSCRIPTS, segment_iterations: int = 100,
-                lattices=None, **fit_options) -> tuple[dict[str, list], SeedLearned]:
+                lattices=None, syllable_features: bool = False,
+                **fit_options) -> tuple[dict[str, list], SeedLearned]:
     """Learn seed s = seed_offset .. seed_offset + seeds − 1 from ``teaching_of(s)``, its corpus
     as ``speech`` hears it (:func:`~spcoa_jax.speech.corpus.heard_corpus`; from the utterances'
-    own ``lattices`` where given) and ``fit_options`` of :func:`~spcoa_jax.concepts.fit.fit`; a
-    seed's numbers depend on s alone.
+    own ``lattices`` where given, with ``syllable_features`` beside discovered words) and
+    ``fit_options`` of :func:`~spcoa_jax.concepts.fit.fit`; a seed's numbers depend on s alone.
 
     Returns the per-seed scores (``ARI_C``, ``ARI_i`` where the teaching has labels,
     ``concepts_used``, and for a model with positions ``PAR_name``, one per teaching spot of
@@ -108,7 +109,8 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
     for seed in range(seed_offset, seed_offset + seeds):
         teaching = teaching_of(seed)
         k_words, key = jax.random.split(jax.random.key(seed))
-        corpus = heard_corpus(k_words, teaching.sentences, speech, segment_iterations, lattices)
+        corpus = heard_corpus(k_words, teaching.sentences, speech, segment_iterations, lattices,
+                              syllable_features)
         r = fit(key, teaching.x, corpus.O, spec, **fit_options)
         s = selected_state(r)
         if teaching.labels is not None:
@@ -119,7 +121,8 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
         for k, v in chain_diagnostics(r).items():
             scores[k].append(v)
         if spec.positions and teaching.names:
-            scores["PAR_name"] += place_name_par(s.theta, teaching, corpus.syllables)
+            scores["PAR_name"] += place_name_par(words_only(s.theta, corpus), teaching,
+                                                 corpus.syllables)
         first = first or SeedLearned(s, r, corpus)
     return scores, first
 
@@ -148,10 +151,19 @@ def learning_warnings(scores: dict) -> list[str]:
     return out
 
 
+def words_only(theta, corpus: Corpus):
+    """Θ with its word distributions cut to the corpus's words (no syllable features): what a
+    name is chosen from (the cut rows are not renormalised: only their order is read)."""
+    n = corpus.n_words
+    return theta._replace(log_W=theta.log_W[..., :n],
+                          log_W0=None if theta.log_W0 is None else theta.log_W0[..., :n])
+
+
 def concept_names(learned: SeedLearned, L: int) -> dict[int, dict]:
     """Per concept that holds a datum with words, its name: the word of highest p(w | C = l, Θ) (under the
     switch models, of the concept words' W_l), as kana and romaji, with that probability."""
-    log_W, corpus = np.asarray(learned.state.theta.log_W), learned.corpus
+    corpus = learned.corpus
+    log_W = np.asarray(words_only(learned.state.theta, corpus).log_W)
     names = {}
     for l in _concepts_heard(learned, L):
         j = int(np.argmax(log_W[l]))
@@ -163,7 +175,8 @@ def concept_names(learned: SeedLearned, L: int) -> dict[int, dict]:
 
 def top_words(learned: SeedLearned, L: int, top: int) -> dict[int, list[str]]:
     """Per concept that holds a datum with words, its ``top`` most probable words."""
-    log_W, vocab = np.asarray(learned.state.theta.log_W), learned.corpus.vocab
+    log_W = np.asarray(words_only(learned.state.theta, learned.corpus).log_W)
+    vocab = learned.corpus.vocab
     return {int(l): [vocab[j] for j in np.argsort(-log_W[l])[:top]]
             for l in _concepts_heard(learned, L)}
 

@@ -3,7 +3,6 @@ line a resume drops), the summaries, and the progress bar on stderr."""
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import sys
@@ -13,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spcoa_jax.atomic import write_atomic
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import Config
 from spcoa_jax.experiments.paired import PAIRED, paired_markdown, paired_table
@@ -28,22 +28,6 @@ POSITIONS = "positions.json"
 def conditions(config: Config) -> list[str]:
     """Every condition of the config, in result order."""
     return [f"{m}/{model}" for m in config.speech.methods for model in config.gibbs.models] + [BASELINE]
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def save_npz(path: Path, **arrays) -> None:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, buf.getvalue())
 
 
 def append_line(path: Path, record: dict) -> None:

@@ -39,6 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from spcoa_jax.atomic import save_npz_atomic, write_atomic
 from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments import hearing, pipeline, scale
@@ -51,10 +52,8 @@ from spcoa_jax.experiments.results import (
     append_line,
     conditions,
     read_results,
-    save_npz,
     summarize,
     summary_markdown,
-    write_atomic,
 )
 from spcoa_jax.experiments.stress import run_stress
 from spcoa_jax.metrics import ear
@@ -311,11 +310,12 @@ def _save_learning(out: Path, config: Config, tl: TrialLearned) -> None:
     folder = _trial_dir(out, t)
     if not (out / "artifacts" / "map.npz").exists():
         g = inp.problem.grid
-        save_npz(out / "artifacts" / "map.npz", occupancy=np.asarray(g.occupancy, np.float32),
-                 resolution=np.asarray(g.resolution, np.float32),
-                 origin=np.asarray(g.origin, np.float32))
-    save_npz(folder / "teaching.npz", x=np.asarray(x, np.float32),
-             labels=np.asarray(inp.teaching.labels), places=np.asarray(inp.teaching.places))
+        save_npz_atomic(out / "artifacts" / "map.npz",
+                        occupancy=np.asarray(g.occupancy, np.float32),
+                        resolution=np.asarray(g.resolution, np.float32),
+                        origin=np.asarray(g.origin, np.float32))
+    save_npz_atomic(folder / "teaching.npz", x=np.asarray(x, np.float32),
+                    labels=np.asarray(inp.teaching.labels), places=np.asarray(inp.teaching.places))
     for method in config.speech.methods:
         for model in config.gibbs.models:
             r = tl.learned[method, model]
@@ -324,7 +324,7 @@ def _save_learning(out: Path, config: Config, tl: TrialLearned) -> None:
                        pipeline.spec_of(config, model).hyper,
                        {"word_weights": r.word_weights.tolist(), "model": model,
                         "words": method})
-            save_npz(sub / "assign.npz", C=r.C, i=r.i)
+            save_npz_atomic(sub / "assign.npz", C=r.C, i=r.i)
 
 
 def _save_localization(out: Path, runs, err, particles) -> None:
@@ -334,15 +334,15 @@ def _save_localization(out: Path, runs, err, particles) -> None:
     for t, ks in by_trial.items():
         p = runs[ks[0]].problem
         steps = p.stream.u.shape[0]
-        save_npz(_trial_dir(out, t) / "localization.npz",
-                 **{f"errors_{runs[k].name}": err[k][:steps].astype(np.float32) for k in ks},
-                 x_true=np.asarray(p.stream.x_true, np.float32),
-                 utter_steps=np.asarray(p.teach_steps, np.int32))
+        save_npz_atomic(_trial_dir(out, t) / "localization.npz",
+                        **{f"errors_{runs[k].name}": err[k][:steps].astype(np.float32) for k in ks},
+                        x_true=np.asarray(p.stream.x_true, np.float32),
+                        utter_steps=np.asarray(p.teach_steps, np.int32))
         for k in ks:
             if k in particles:
                 before, after, step = particles[k]
-                save_npz(_trial_dir(out, t) / f"particles_{runs[k].name}.npz",
-                         before=before.x, after=after.x, before_w=before.log_w,
-                         after_w=after.log_w,
-                         x_true=np.asarray(p.stream.x_true[step], np.float32),
-                         step=np.asarray(step, np.int32))
+                save_npz_atomic(_trial_dir(out, t) / f"particles_{runs[k].name}.npz",
+                                before=before.x, after=after.x, before_w=before.log_w,
+                                after_w=after.log_w,
+                                x_true=np.asarray(p.stream.x_true[step], np.float32),
+                                step=np.asarray(step, np.int32))

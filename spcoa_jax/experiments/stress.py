@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+from spcoa_jax.atomic import write_atomic
 from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.data import data_root
 from spcoa_jax.errors import SpcoaError
@@ -29,7 +30,7 @@ from spcoa_jax.experiments.baselines import kmeans_seed
 from spcoa_jax.experiments.config import Stress
 from spcoa_jax.experiments.learning import learn_seeds, model_spec
 from spcoa_jax.experiments.paired import paired_difference
-from spcoa_jax.experiments.results import append_line, mean_std, read_results, write_atomic
+from spcoa_jax.experiments.results import append_line, mean_std, read_results
 from spcoa_jax.experiments.teaching import Teaching, _with_spots, dataset_teaching, world_teaching
 from spcoa_jax.robot.grid import free_mask
 from spcoa_jax.world.scenario import make_trial

@@ -8,8 +8,6 @@ whose particles stay in one corner whatever the map's size."""
 
 from __future__ import annotations
 
-import time
-
 import jax
 import jax.numpy as jnp
 
@@ -17,20 +15,7 @@ from spcoa_jax.localize.mcl import MCLConfig, mcl, particles_at, particles_unifo
 from spcoa_jax.localize.presets import BUILTIN
 from spcoa_jax.localize.problem import field_params, world_problem
 from spcoa_jax.robot.sensor import likelihood_field
-
-
-def _best_seconds(fn, repeats: int) -> tuple[float, float]:
-    """The best of ``repeats`` timed calls of ``fn``, and what the first, untimed call took beyond
-    one run: its compilation, or its load from the persistent compilation cache."""
-    start = time.perf_counter()
-    jax.block_until_ready(fn())  # compile and warm up: not timed
-    first = time.perf_counter() - start
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - start)
-    return best, max(first - best, 0.0)
+from spcoa_jax.timing import best_seconds
 
 
 def _tiled(grid, scale: int):
@@ -55,10 +40,10 @@ def mcl_throughput(particles: int = 100_000, steps: int = 50, repeats: int = 3, 
              particles_uniform(jax.random.key(1), grid, particles))
     config = MCLConfig(lag=lag)
     key = jax.random.key(0)
-    seconds, compile_s = _best_seconds(
+    seconds, compile_s = best_seconds(
         lambda: mcl(key, start, u, z, model, problem.noise, config), repeats)
     sensor_only = jax.jit(lambda z_t, x: model.log_likelihood(z_t, x))
-    sensor_seconds, _ = _best_seconds(lambda: sensor_only(z[0], start.x), repeats * 5)
+    sensor_seconds, _ = best_seconds(lambda: sensor_only(z[0], start.x), repeats * 5)
     steps, beams = int(u.shape[0]), int(z.shape[1])
     return {
         "particles": particles, "beams": beams, "steps": steps, "lag": lag,

@@ -42,6 +42,7 @@ from spcoa_jax.concepts.likelihood import log_p_O_given_x, log_p_x_given_O, samp
 from spcoa_jax.localize.mcl import Proposal, predicted_log_density
 from spcoa_jax.localize.presets import CONCEPT_MCL
 from spcoa_jax.robot.grid import OccupancyGrid, free_mask
+from spcoa_jax.speech.reading import SYLLABLE_MARK, syllable_feature_counts, text_syllables
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
 
 
@@ -73,7 +74,8 @@ def known_word_counts(sentence: str, vocab: tuple[str, ...]) -> np.ndarray:
     """O_{t,B} [V] of a recognized sentence (words separated by spaces) over the learned
     vocabulary. Words are matched as written (kana vocabularies from transcripts) or through
     their romaji (vocabularies discovered from lattices); unknown words are not in the robot's
-    dictionary and are dropped, as the paper's recognizer with the learned words would."""
+    dictionary and are dropped, as the paper's recognizer with the learned words would. A
+    vocabulary with syllable features (``#ki``) counts the sentence's syllables there too."""
     index = {w: j for j, w in enumerate(vocab)}
     O = np.zeros(len(vocab), np.float32)
     for word in sentence.split():
@@ -82,6 +84,8 @@ def known_word_counts(sentence: str, vocab: tuple[str, ...]) -> np.ndarray:
             j = index.get(syllables_to_romaji(kana_to_syllables(word)))
         if j is not None:
             O[j] += 1
+    if any(v.startswith(SYLLABLE_MARK) for v in vocab):
+        O += syllable_feature_counts(text_syllables(sentence), vocab)
     return O
 
 

@@ -100,3 +100,36 @@ def sample_free_poses(key: jax.Array, grid: OccupancyGrid, n: int,
     xy = grid.origin[:2] + (jnp.stack([col, row], -1).astype(jnp.float32) + inside) * grid.resolution
     yaw = jax.random.uniform(k_yaw, (n,), minval=-jnp.pi, maxval=jnp.pi)
     return jnp.concatenate([xy, yaw[:, None]], -1)
+
+
+STEPS8 = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
+"""The 8 moves (d_row, d_col) of one grid step."""
+
+
+def hop_counts(trav: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """int32 [P, H, W]: 8-connected steps over the ``trav`` cells [H, W] from each source cell
+    (row, col) [P, 2], −1 where unreachable; a diagonal step never cuts a blocked corner. A
+    breadth-first search whose frontiers are arrays (host NumPy: one pass a hop)."""
+    h, w = trav.shape
+    wp = w + 2
+    pad = np.pad(trav, 1).ravel()  # a blocked border: neighbour offsets never wrap
+    n = pad.size
+    offsets = STEPS8[:, 0] * wp + STEPS8[:, 1]
+    side_a, side_b = STEPS8[:, 0] * wp, STEPS8[:, 1]  # the two orthogonal cells of a diagonal
+    hops = np.full(len(sources) * n, -1, np.int32)
+    frontier = np.arange(len(sources)) * n + (sources[:, 0] + 1) * wp + sources[:, 1] + 1
+    hops[frontier] = 0
+    slot = np.empty(hops.size, np.int64)  # dedups a frontier in linear time (np.unique sorts)
+    d = 0
+    while frontier.size:
+        d += 1
+        local = frontier % n
+        ok = (pad[(local[:, None] + side_a) % n] & pad[(local[:, None] + side_b) % n]
+              & pad[local[:, None] + offsets])
+        nxt = (frontier[:, None] + offsets)[ok]
+        nxt = nxt[hops[nxt] < 0]
+        slot[nxt] = np.arange(len(nxt))
+        nxt = nxt[slot[nxt] == np.arange(len(nxt))]
+        hops[nxt] = d
+        frontier = nxt
+    return hops.reshape(len(sources), h + 2, wp)[:, 1:-1, 1:-1]

@@ -11,20 +11,48 @@ import jax
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech.lattice import best_path
+from spcoa_jax.speech.reading import SYLLABLE_MARK
 from spcoa_jax.speech.recognizer import recognize
 from spcoa_jax.speech.segment import segment
-from spcoa_jax.speech.syllables import kana_to_syllables, romaji_to_syllables, sentence_to_words
+from spcoa_jax.speech.syllables import (
+    kana_to_syllables,
+    romaji_to_syllables,
+    sentence_to_words,
+    syllables_to_romaji,
+)
 
 TRANSCRIPTS = "transcripts"
 """The corpus of the sentences' own words (no recognition)."""
 
 
 class Corpus(NamedTuple):
-    """O_{t,B} and what its columns mean."""
+    """O_{t,B} and what its columns mean: the first ``words`` columns are words, any after them
+    syllable features (:data:`SYLLABLE_MARK`)."""
 
-    O: np.ndarray                     # [N, V] float32 word counts per sentence
+    O: np.ndarray                     # [N, V] float32 counts per sentence
     vocab: tuple[str, ...]            # each column's word as written (kana or romaji)
-    syllables: list                   # each column's word as a syllable tuple
+    syllables: list                   # each column's word (or feature) as a syllable tuple
+    words: int | None = None          # how many columns are words (None: all)
+
+    @property
+    def n_words(self) -> int:
+        return len(self.vocab) if self.words is None else self.words
+
+
+def with_syllable_features(corpus: Corpus, heard) -> Corpus:
+    """``corpus`` with a column per syllable heard (``heard``: each utterance's syllables)
+    counting it in each utterance: evidence that a name's variant segmentations share, where a
+    Dirichlet over word types sees unrelated words (``geNkaN|wa`` against ``geN|kaNwa``)."""
+    seen = sorted({s for u in heard for s in u})
+    column = {s: j for j, s in enumerate(seen)}
+    F = np.zeros((len(heard), len(seen)), np.float32)
+    for t, u in enumerate(heard):
+        for s in u:
+            F[t, column[s]] += 1.0
+    return Corpus(np.concatenate([corpus.O, F], 1),
+                  corpus.vocab + tuple(SYLLABLE_MARK + syllables_to_romaji((s,)) for s in seen),
+                  list(corpus.syllables) + [(s,) for s in seen], corpus.n_words)
 
 
 def transcript_corpus(sentences) -> Corpus:
@@ -39,11 +67,13 @@ def transcript_corpus(sentences) -> Corpus:
 
 
 def heard_corpus(key, sentences, words: str = TRANSCRIPTS, iterations: int = 100,
-                 lattices=None) -> Corpus:
+                 lattices=None, syllable_features: bool = False) -> Corpus:
     """The sentences as ``words`` hears them: :data:`TRANSCRIPTS`, or lattices segmented by
     latticelm (``lattice``), 1-best NPYLM (``nbest1``) or bag of syllables (``bos``) with
     ``iterations`` sweeps: the utterances' own ``lattices`` (a real recognizer's, one per
-    sentence) where given, else the default simulated recognizer's of the sentences."""
+    sentence) where given, else the default simulated recognizer's of the sentences. With
+    ``syllable_features`` the discovered words (``lattice``, ``nbest1``) come with the
+    syllables of each lattice's best path (:func:`with_syllable_features`)."""
     if words == TRANSCRIPTS:
         if lattices is not None:
             raise SpcoaError("lattices are segmented into words: choose --words lattice, nbest1 "
@@ -54,5 +84,8 @@ def heard_corpus(key, sentences, words: str = TRANSCRIPTS, iterations: int = 100
         spoken = [[s for w in sentence_to_words(x) for s in w] for x in sentences]
         lattices = recognize(k_rec, spoken).lattices
     seg = segment(k_seg, lattices, method=words, iterations=iterations)
-    return Corpus(np.asarray(seg.O, np.float32), tuple(seg.vocab),
-                  [tuple(romaji_to_syllables(v)) for v in seg.vocab])
+    corpus = Corpus(np.asarray(seg.O, np.float32), tuple(seg.vocab),
+                    [tuple(romaji_to_syllables(v)) for v in seg.vocab])
+    if syllable_features and words != "bos":
+        corpus = with_syllable_features(corpus, [best_path(lat) for lat in lattices])
+    return corpus

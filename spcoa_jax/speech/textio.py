@@ -3,8 +3,7 @@ stated (decoding is :func:`spcoa_jax.world.tables.read_text`'s)."""
 
 from __future__ import annotations
 
-import os
-
+from spcoa_jax.atomic import write_atomic
 from spcoa_jax.world.tables import read_text
 
 
@@ -15,7 +14,4 @@ def read_lines(path, encoding: str | None = None) -> list[str]:
 
 def write_text_atomic(path, text: str, encoding: str = "utf-8") -> None:
     """Write a whole file or nothing: a reader never sees it half-written."""
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding=encoding) as f:
-        f.write(text)
-    os.replace(tmp, path)
+    write_atomic(path, text.encode(encoding))

@@ -23,7 +23,14 @@ import numpy as np
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.host_rng import host_rng
-from spcoa_jax.robot.grid import OccupancyGrid, distance_field, free_mask, make_grid
+from spcoa_jax.robot.grid import (
+    STEPS8,
+    OccupancyGrid,
+    distance_field,
+    free_mask,
+    hop_counts,
+    make_grid,
+)
 
 KANA = {
     # Experiment I (SIGVerseV2)
@@ -245,7 +252,6 @@ def floor(key_or_seed=0) -> World:
 # ----------------------------------------------------------------------------------------------
 # Planning: breadth-first wavefronts from the places, then line-of-sight shortcuts
 
-_STEPS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
 
 
 class _Planner(NamedTuple):
@@ -266,38 +272,11 @@ def _planner(world: World) -> _Planner:
         bad = np.nonzero(~trav[rc[:, 0], rc[:, 1]])[0].tolist()
         raise SpcoaError(f"places {bad} lie within {world.clearance} m of an obstacle",
                          key="place_xy")
-    return _Planner(trav, _wavefronts(trav, rc), origin, res)
+    return _Planner(trav, hop_counts(trav, rc), origin, res)
 
 
 def _cells(origin, res, xy):
     return np.floor((np.asarray(xy, np.float64)[..., ::-1] - origin[::-1]) / res).astype(np.int64)
-
-
-def _wavefronts(trav: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """Hop counts [P, H, W] from each source cell; diagonal hops never cut a blocked corner."""
-    h, w = trav.shape
-    wp = w + 2
-    pad = np.pad(trav, 1).ravel()  # a blocked border: neighbour offsets never wrap
-    n = pad.size
-    offsets = _STEPS[:, 0] * wp + _STEPS[:, 1]
-    side_a, side_b = _STEPS[:, 0] * wp, _STEPS[:, 1]  # the two orthogonal cells of a diagonal
-    hops = np.full(len(sources) * n, -1, np.int32)
-    frontier = np.arange(len(sources)) * n + (sources[:, 0] + 1) * wp + sources[:, 1] + 1
-    hops[frontier] = 0
-    slot = np.empty(hops.size, np.int64)  # dedups a frontier in linear time (np.unique sorts)
-    d = 0
-    while frontier.size:
-        d += 1
-        local = frontier % n
-        ok = (pad[(local[:, None] + side_a) % n] & pad[(local[:, None] + side_b) % n]
-              & pad[local[:, None] + offsets])
-        nxt = (frontier[:, None] + offsets)[ok]
-        nxt = nxt[hops[nxt] < 0]
-        slot[nxt] = np.arange(len(nxt))
-        nxt = nxt[slot[nxt] == np.arange(len(nxt))]
-        hops[nxt] = d
-        frontier = nxt
-    return hops.reshape(len(sources), h + 2, wp)[:, 1:-1, 1:-1]
 
 
 def _descend(hops: np.ndarray, rc) -> list[tuple[int, int]]:
@@ -307,7 +286,7 @@ def _descend(hops: np.ndarray, rc) -> list[tuple[int, int]]:
     path = [(r, c)]
     while hops[r, c] > 0:
         target = hops[r, c] - 1
-        for dr, dc in _STEPS:
+        for dr, dc in STEPS8:
             rr, cc = r + dr, c + dc
             if 0 <= rr < h and 0 <= cc < w and hops[rr, cc] == target and (
                     hops[r + dr, c] >= 0 and hops[r, c + dc] >= 0):

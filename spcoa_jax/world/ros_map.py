@@ -21,12 +21,12 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from spcoa_jax.atomic import write_atomic
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.robot.grid import OccupancyGrid, make_grid
 
@@ -265,19 +265,6 @@ def _format(x: float) -> str:
     return np.format_float_positional(np.float32(x), unique=True, trim="0")
 
 
-def _atomic_write(path: Path, payload: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def write_ros_map(grid: OccupancyGrid, yaml_path: str | os.PathLike, image_name: str | None = None,
                   mode: str = "trinary", occupied_thresh: float = 0.65,
                   free_thresh: float = 0.196, negate: bool = False) -> Path:
@@ -326,6 +313,6 @@ def write_ros_map(grid: OccupancyGrid, yaml_path: str | os.PathLike, image_name:
             f"occupied_thresh: {_format(occupied_thresh)}\n"
             f"free_thresh: {_format(free_thresh)}\n"
             f"mode: {mode}\n")
-    _atomic_write(yaml_path.parent / image_name, header + body)
-    _atomic_write(yaml_path, text.encode("utf-8"))
+    write_atomic(yaml_path.parent / image_name, header + body)
+    write_atomic(yaml_path, text.encode("utf-8"))
     return yaml_path
