@@ -99,7 +99,10 @@ def test_result_folder_contract(tiny):
     for t in range(2):
         spcoa, dpm, base = numbers[t, "bos/spcoa"], numbers[t, "bos/dpm"], numbers[t, "mcl_baseline"]
         assert set(spcoa) == {"trial", "condition", "ARI_C", "ARI_i", "PAR_sentence", "PAR_name",
-                              "loc_error_m", "EAR"}
+                              "loc_error_m", "EAR", "names"}
+        names = spcoa.pop("names")   # the concepts' names: concept → kana, romaji, p(w | C)
+        assert names and all(set(n) == {"kana", "romaji", "p"} and 0 < n["p"] <= 1
+                             for n in names.values())
         assert set(dpm) == {"trial", "condition", "ARI_C", "PAR_sentence"}
         assert set(base) == {"trial", "condition", "loc_error_m", "EAR"}
         assert dpm["PAR_sentence"] == spcoa["PAR_sentence"]  # one segmentation, both models
@@ -111,7 +114,11 @@ def test_result_folder_contract(tiny):
         assert -1 <= spcoa["ARI_C"] <= 1 and 0 <= spcoa["PAR_sentence"] <= 1
     summary = json.loads((out / "summary.json").read_text())
     assert printed["summary"] == summary
-    assert set(summary) == set(conds) | {"paired"}
+    assert set(summary) == set(conds) | {"paired", "names"}
+    first = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert summary["names"] == {"bos/spcoa": next(r["names"] for r in first
+                                                  if r["trial"] == 0
+                                                  and r["condition"] == "bos/spcoa")}
     claims = {(r["a"], r["b"], r["metric"]) for r in summary["paired"]}
     assert claims == {("bos/spcoa", "bos/dpm", "ARI_C"), ("bos/spcoa", "mcl_baseline", "EAR"),
                       ("bos/spcoa", "mcl_baseline", "loc_error_m")}

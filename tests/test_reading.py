@@ -82,3 +82,14 @@ def test_a_command_is_read_into_words_and_syllable_features():
     vocab = ("koko", "kiqchiN", "#ki", "#ko")
     O = word_counts(text_syllables("kokowakiqchiN"), vocab)
     np.testing.assert_array_equal(O, [1, 1, 1, 2])
+
+
+def test_concept_mcl_hears_the_syllable_features_of_the_utterance():
+    from spcoa_jax.localize.concept_mcl import utterances
+
+    vocab = ("koko", "#ko", "#da")
+    u = utterances(3, [1], ["koko"], vocab, syllables=[text_syllables("kokoda")])
+    np.testing.assert_array_equal(np.asarray(u.O), [[0, 0, 0], [1, 2, 1], [0, 0, 0]])
+    # without the heard syllables, the sentence's own
+    u = utterances(3, [1], ["koko"], vocab)
+    np.testing.assert_array_equal(np.asarray(u.O)[1], [1, 2, 0])

@@ -72,6 +72,8 @@ class Speech:
     methods: tuple = METHODS
     iterations: int = 100    # segmentation sweeps (lattice, nbest1)
     type_moves: int = TYPE_MOVES  # type-based split/merge moves after each sweep (0: none)
+    syllable_features: bool = True  # lattice / nbest1 words with each utterance's syllables
+                                    # counted beside them (as spcoa learn does)
 
 
 _SPEC = ModelSpec()

@@ -12,6 +12,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from spcoa_jax.speech.corpus import Corpus, with_syllable_features
 from spcoa_jax.speech.lattice import best_path
 from spcoa_jax.speech.par import par_batch
 from spcoa_jax.speech.reading import parse_words
@@ -31,6 +32,8 @@ class Heard(NamedTuple):
     par_sentence: float
     test_words: tuple                # per test utterance, its learned words (romaji, spaced)
     seconds: float
+    n_words: int                     # the vocabulary's words; syllable features after them
+    test_syllables: tuple | None     # with syllable features: per test utterance, its 1-best
 
 
 def hear(config, key, inp, methods) -> dict[str, Heard]:
@@ -52,5 +55,12 @@ def hear(config, key, inp, methods) -> dict[str, Heard]:
         counts = np.asarray(seg.O).sum(0)
         words = tuple(" ".join(seg.vocab[j] for j in parse_words(b, syllables, counts))
                       for b in test_best)
-        out[method] = Heard(seg, syllables, par, words, time.perf_counter() - start)
+        n_words, test_syllables = len(seg.vocab), None
+        if config.speech.syllable_features and method != "bos":
+            c = with_syllable_features(Corpus(seg.O, seg.vocab, syllables),
+                                       [best_path(lat) for lat in lattices])
+            seg, syllables = seg._replace(vocab=c.vocab, O=c.O), c.syllables
+            test_syllables = tuple(tuple(b) for b in test_best)
+        out[method] = Heard(seg, syllables, par, words, time.perf_counter() - start, n_words,
+                            test_syllables)
     return out

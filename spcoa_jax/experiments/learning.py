@@ -121,7 +121,7 @@ def learn_seeds(teaching_of: Callable[[int], Teaching], seeds: int, spec: ModelS
         for k, v in chain_diagnostics(r).items():
             scores[k].append(v)
         if spec.positions and teaching.names:
-            scores["PAR_name"] += place_name_par(words_only(s.theta, corpus), teaching,
+            scores["PAR_name"] += place_name_par(words_only(s.theta, corpus.n_words), teaching,
                                                  corpus.syllables)
         first = first or SeedLearned(s, r, corpus)
     return scores, first
@@ -151,23 +151,28 @@ def learning_warnings(scores: dict) -> list[str]:
     return out
 
 
-def words_only(theta, corpus: Corpus):
-    """Θ with its word distributions cut to the corpus's words (no syllable features): what a
-    name is chosen from (the cut rows are not renormalised: only their order is read)."""
-    n = corpus.n_words
+def words_only(theta, n: int):
+    """Θ with its word distributions cut to the first ``n`` columns, the words (no syllable
+    features): what a name is chosen from (not renormalised: only their order is read)."""
     return theta._replace(log_W=theta.log_W[..., :n],
                           log_W0=None if theta.log_W0 is None else theta.log_W0[..., :n])
 
 
 def concept_names(learned: SeedLearned, L: int) -> dict[int, dict]:
-    """Per concept that holds a datum with words, its name: the word of highest p(w | C = l, Θ) (under the
-    switch models, of the concept words' W_l), as kana and romaji, with that probability."""
-    corpus = learned.corpus
-    log_W = np.asarray(words_only(learned.state.theta, corpus).log_W)
+    """:func:`names_of` the seed's selected chain."""
+    c = learned.corpus
+    return names_of(learned.state.theta, learned.state.C, c.O, c.syllables, c.n_words, L)
+
+
+def names_of(theta, C, O, word_syllables, n_words: int, L: int) -> dict[int, dict]:
+    """Per concept that holds a datum with words, its name: the word of highest p(w | C = l, Θ)
+    (under the switch models, of the concept words' W_l; never a syllable feature), as kana and
+    romaji, with that probability."""
+    log_W = np.asarray(words_only(theta, n_words).log_W)
     names = {}
-    for l in _concepts_heard(learned, L):
+    for l in _concepts_heard(C, O, L):
         j = int(np.argmax(log_W[l]))
-        word = corpus.syllables[j]
+        word = word_syllables[j]
         names[int(l)] = {"kana": syllables_to_kana(word), "romaji": syllables_to_romaji(word),
                          "p": float(np.exp(log_W[l, j]))}
     return names
@@ -175,13 +180,13 @@ def concept_names(learned: SeedLearned, L: int) -> dict[int, dict]:
 
 def top_words(learned: SeedLearned, L: int, top: int) -> dict[int, list[str]]:
     """Per concept that holds a datum with words, its ``top`` most probable words."""
-    log_W = np.asarray(words_only(learned.state.theta, learned.corpus).log_W)
+    log_W = np.asarray(words_only(learned.state.theta, learned.corpus.n_words).log_W)
     vocab = learned.corpus.vocab
     return {int(l): [vocab[j] for j in np.argsort(-log_W[l])[:top]]
-            for l in _concepts_heard(learned, L)}
+            for l in _concepts_heard(learned.state.C, learned.corpus.O, L)}
 
 
-def _concepts_heard(learned: SeedLearned, L: int) -> np.ndarray:
+def _concepts_heard(C, O, L: int) -> np.ndarray:
     """The concepts that hold a datum with at least one word."""
-    counts = np.asarray(jax.nn.one_hot(learned.state.C, L).T @ learned.corpus.O)
+    counts = np.asarray(jax.nn.one_hot(jnp.asarray(C), L).T @ jnp.asarray(O, jnp.float32))
     return np.flatnonzero(counts.sum(1) > 0)

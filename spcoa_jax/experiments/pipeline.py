@@ -28,7 +28,7 @@ from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
-from spcoa_jax.experiments.learning import model_spec
+from spcoa_jax.experiments.learning import model_spec, names_of, words_only
 from spcoa_jax.experiments.teaching import (
     Teaching,
     ari_against,
@@ -75,7 +75,8 @@ class TrialInput(NamedTuple):
 
 
 class Learned(NamedTuple):
-    """One (trial, method, model) after Gibbs: the selected chain and its metrics."""
+    """One (trial, method, model) after Gibbs: the selected chain, its metrics and (for a model
+    with positions) its concepts' names (:func:`~spcoa_jax.experiments.learning.names_of`)."""
 
     fit: FitResult
     theta: Theta                     # the selected chain's Θ over the discovered words
@@ -84,6 +85,7 @@ class Learned(NamedTuple):
     word_weights: np.ndarray         # [V] the weights the words' counts were fitted with
     metrics: dict
     seconds: float
+    names: dict | None = None
 
 
 def trial_key(config: Config, trial: int):
@@ -204,11 +206,13 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
     theta = s.theta  # log W cut back to the discovered words by fit
     if spec.positions:  # the DPM has no position distributions, hence no i_t and no names
         metrics["ARI_i"] = ari_against(s.i, t.spots, spec.hyper.K)
-        metrics["PAR_name"] = float(np.mean(place_name_par(theta, t._replace(x=np.asarray(x)),
-                                                           heard.word_syllables)))
+        metrics["PAR_name"] = float(np.mean(place_name_par(
+            words_only(theta, heard.n_words), t._replace(x=np.asarray(x)), heard.word_syllables)))
+    names = (names_of(theta, s.C, O, heard.word_syllables, heard.n_words, spec.hyper.L)
+             if spec.positions else None)
     return Learned(r, theta, np.asarray(s.C), np.asarray(s.i),
                    np.asarray(r.word_weights), metrics,
-                   heard.seconds + time.perf_counter() - start)
+                   heard.seconds + time.perf_counter() - start, names)
 
 
 def padded_theta(config: Config, theta: Theta, where: str) -> Theta:
@@ -229,14 +233,15 @@ def padded_theta(config: Config, theta: Theta, where: str) -> Theta:
                                                     log_lambda=log_lambda))
 
 
-def test_utterances(config: Config, problem: Problem, words, vocab, word_weights) -> Utterances:
-    """The test run's hook data: the learned words heard at the teaching steps, over the padded
-    vocabulary."""
+def test_utterances(config: Config, problem: Problem, words, vocab, word_weights,
+                    syllables=None) -> Utterances:
+    """The test run's hook data: the learned words (and, with a vocabulary of syllable features,
+    the 1-best ``syllables``) heard at the teaching steps, over the padded vocabulary."""
     steps, V = problem.stream.u.shape[0], config.mcl.max_vocab
     pad = V - len(vocab)
     vocab = tuple(vocab) + tuple(f"<pad{j}>" for j in range(pad))
     weights = np.concatenate([np.asarray(word_weights, np.float32), np.zeros(pad, np.float32)])
-    return utterances(steps, problem.teach_steps, words, vocab, weights)
+    return utterances(steps, problem.teach_steps, words, vocab, weights, syllables)
 
 
 class Run(NamedTuple):

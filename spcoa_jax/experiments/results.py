@@ -74,9 +74,15 @@ def mean_std(values) -> dict:
     return {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size)}
 
 
+NAMES = "names"
+"""The summary's key of the learned names (condition → concept → kana, romaji, p, of the
+condition's first trial)."""
+
+
 def summarize(records: list[dict], order: list[str]) -> dict:
-    """condition → metric → {mean, std, n} over the trials' lines, and under ``"paired"`` the
-    paired comparisons of the conditions (:mod:`~spcoa_jax.experiments.paired`)."""
+    """condition → metric → {mean, std, n} over the trials' lines, under ``"paired"`` the
+    paired comparisons of the conditions (:mod:`~spcoa_jax.experiments.paired`), and under
+    ``"names"`` each condition's concepts → name (kana, romaji, p) in its first trial."""
     out = {}
     for condition in order:
         rows = [r for r in records if r["condition"] == condition]
@@ -85,6 +91,11 @@ def summarize(records: list[dict], order: list[str]) -> dict:
         if stats:
             out[condition] = stats
     out[PAIRED] = paired_table(records, order, BASELINE)
+    first = {c: min((r for r in records if r["condition"] == c and "names" in r),
+                    key=lambda r: r["trial"], default=None) for c in order}
+    names = {c: r["names"] for c, r in first.items() if r is not None}
+    if names:
+        out[NAMES] = names
     return out
 
 
@@ -93,7 +104,7 @@ def summary_markdown(summary: dict, title: str) -> str:
     rule = "| --- |" + " --- |" * len(METRICS) + "\n"
     rows = []
     for condition, stats in summary.items():
-        if condition == PAIRED:
+        if condition in (PAIRED, NAMES):
             continue
         cells = [f"{stats[m]['mean']:.3f} ± {stats[m]['std']:.3f} (n={stats[m]['n']})"
                  if m in stats else "—" for m in METRICS]

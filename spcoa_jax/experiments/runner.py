@@ -250,7 +250,8 @@ class _Learner:
                         t, f"{method}_{model}", inp.test,
                         pipeline.padded_theta(config, r.theta, f"trial {t} {method}/{model}"),
                         pipeline.test_utterances(config, inp.test, heard[method].test_words,
-                                                 seg.vocab, r.word_weights)))
+                                                 seg.vocab, r.word_weights,
+                                                 heard[method].test_syllables)))
         return TrialLearned(t, inp, x, heard, learned, runs)
 
 
@@ -294,6 +295,8 @@ def record_batch(config: Config, trials: list[TrialLearned], out: Path | None,
                     record.update(metrics[tl.trial, f"{method}_{model}"])
                     seconds += share
                 record["seconds"] = seconds
+                if r.names is not None:
+                    record["names"] = {str(k): v for k, v in r.names.items()}
                 lines.append(record)
         lines.append({"trial": tl.trial, "condition": BASELINE, **metrics[tl.trial, BASELINE]})
     bar.advance("test runs", len(runs), f"localized trials {trials[0].trial}-{trials[-1].trial}",

@@ -70,12 +70,13 @@ def _when_heard(data_t: Utterances, heard_value, silent_value):
     return jax.lax.cond(data_t.gate, masked, silent_value)
 
 
-def known_word_counts(sentence: str, vocab: tuple[str, ...]) -> np.ndarray:
+def known_word_counts(sentence: str, vocab: tuple[str, ...], syllables=None) -> np.ndarray:
     """O_{t,B} [V] of a recognized sentence (words separated by spaces) over the learned
     vocabulary. Words are matched as written (kana vocabularies from transcripts) or through
     their romaji (vocabularies discovered from lattices); unknown words are not in the robot's
     dictionary and are dropped, as the paper's recognizer with the learned words would. A
-    vocabulary with syllable features (``#ki``) counts the sentence's syllables there too."""
+    vocabulary with syllable features (``#ki``) counts the heard ``syllables`` there too (by
+    default the sentence's own)."""
     index = {w: j for j, w in enumerate(vocab)}
     O = np.zeros(len(vocab), np.float32)
     for word in sentence.split():
@@ -85,20 +86,24 @@ def known_word_counts(sentence: str, vocab: tuple[str, ...]) -> np.ndarray:
         if j is not None:
             O[j] += 1
     if any(v.startswith(SYLLABLE_MARK) for v in vocab):
-        O += syllable_feature_counts(text_syllables(sentence), vocab)
+        heard = text_syllables(sentence) if syllables is None else syllables
+        O += syllable_feature_counts(heard, vocab)
     return O
 
 
-def utterances(steps: int, heard_steps, sentences, vocab, word_weights=None) -> Utterances:
-    """The hook's data for sentences heard at ``heard_steps`` of a ``steps``-long stream.
+def utterances(steps: int, heard_steps, sentences, vocab, word_weights=None,
+               syllables=None) -> Utterances:
+    """The hook's data for sentences heard at ``heard_steps`` of a ``steps``-long stream (with
+    each one's heard ``syllables`` for a vocabulary of syllable features).
 
     ``word_weights [V]`` scales each word's count as the concepts were learned with it (the
     mutual-information word weighting of ``spcoa learn``).
     """
     O = np.zeros((steps, len(vocab)), np.float32)
     heard = np.zeros(steps, bool)
-    for step, sentence in zip(np.asarray(heard_steps), sentences):
-        O[step] += known_word_counts(sentence, vocab)
+    syllables = [None] * len(sentences) if syllables is None else syllables
+    for step, sentence, heard_syllables in zip(np.asarray(heard_steps), sentences, syllables):
+        O[step] += known_word_counts(sentence, vocab, heard_syllables)
         heard[step] = True
     if word_weights is not None:
         O = O * np.asarray(word_weights, np.float32)[None, :]

@@ -50,7 +50,7 @@ def with_syllable_features(corpus: Corpus, heard) -> Corpus:
     for t, u in enumerate(heard):
         for s in u:
             F[t, column[s]] += 1.0
-    return Corpus(np.concatenate([corpus.O, F], 1),
+    return Corpus(np.concatenate([np.asarray(corpus.O, np.float32), F], 1),
                   corpus.vocab + tuple(SYLLABLE_MARK + syllables_to_romaji((s,)) for s in seen),
                   list(corpus.syllables) + [(s,) for s in seen], corpus.n_words)
 
