@@ -17,7 +17,7 @@ from spcoa_jax.concepts.hyper import Hyper
 from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, FIXED, HyperPrior
 from spcoa_jax.experiments.teaching import Teaching, ari_against, place_name_par
 from spcoa_jax.speech.corpus import TRANSCRIPTS, Corpus, heard_corpus
-from spcoa_jax.speech.syllables import syllables_to_kana, syllables_to_romaji
+from spcoa_jax.speech.reading import name_of
 
 
 def model_spec(model: str, hyper: Hyper = Hyper(), *, words: str = ModelSpec().words,
@@ -161,21 +161,15 @@ def words_only(theta, n: int):
 def concept_names(learned: SeedLearned, L: int) -> dict[int, dict]:
     """:func:`names_of` the seed's selected chain."""
     c = learned.corpus
-    return names_of(learned.state.theta, learned.state.C, c.O, c.syllables, c.n_words, L)
+    return names_of(learned.state.theta, learned.state.C, c.O, c.vocab, L)
 
 
-def names_of(theta, C, O, word_syllables, n_words: int, L: int) -> dict[int, dict]:
+def names_of(theta, C, O, vocab, L: int) -> dict[int, dict]:
     """Per concept that holds a datum with words, its name: the word of highest p(w | C = l, Θ)
     (under the switch models, of the concept words' W_l; never a syllable feature), as kana and
-    romaji, with that probability."""
-    log_W = np.asarray(words_only(theta, n_words).log_W)
-    names = {}
-    for l in _concepts_heard(C, O, L):
-        j = int(np.argmax(log_W[l]))
-        word = word_syllables[j]
-        names[int(l)] = {"kana": syllables_to_kana(word), "romaji": syllables_to_romaji(word),
-                         "p": float(np.exp(log_W[l, j]))}
-    return names
+    romaji, with that probability (:func:`~spcoa_jax.speech.reading.name_of`)."""
+    log_W = np.asarray(theta.log_W)
+    return {int(l): name_of(log_W[l], vocab) for l in _concepts_heard(C, O, L)}
 
 
 def top_words(learned: SeedLearned, L: int, top: int) -> dict[int, list[str]]:

@@ -208,7 +208,7 @@ def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
         metrics["ARI_i"] = ari_against(s.i, t.spots, spec.hyper.K)
         metrics["PAR_name"] = float(np.mean(place_name_par(
             words_only(theta, heard.n_words), t._replace(x=np.asarray(x)), heard.word_syllables)))
-    names = (names_of(theta, s.C, O, heard.word_syllables, heard.n_words, spec.hyper.L)
+    names = (names_of(theta, s.C, O, heard.segmentation.vocab, spec.hyper.L)
              if spec.positions else None)
     return Learned(r, theta, np.asarray(s.C), np.asarray(s.i),
                    np.asarray(r.word_weights), metrics,

@@ -24,7 +24,7 @@ from spcoa_jax.navigate.astar import astar
 from spcoa_jax.navigate.costmap import NavGrid
 from spcoa_jax.navigate.viterbi import move_log_weights, viterbi_jit
 from spcoa_jax.robot.grid import hop_counts
-from spcoa_jax.speech.reading import SYLLABLE_MARK, spellings
+from spcoa_jax.speech.reading import name_of
 
 METHODS = ("viterbi", "astar")
 HORIZON = None
@@ -84,16 +84,6 @@ def goal_concept(theta: Theta, O, xy) -> int:
     return int(jnp.argmax(a))
 
 
-def concept_name(theta: Theta, vocab, concept: int) -> dict:
-    """The concept's name: its word of highest p(w | C = l) (of the concept words W_l under the
-    switch models; no syllable feature), as kana and romaji, with that probability."""
-    log_W = np.asarray(theta.log_W[concept])
-    words = np.array([not v.startswith(SYLLABLE_MARK) for v in vocab])
-    j = int(np.argmax(np.where(words, log_W, -np.inf)))
-    kana, romaji = spellings(vocab[j])
-    return {"kana": kana, "romaji": romaji, "p": float(np.exp(log_W[j]))}
-
-
 def auto_horizon(nav: NavGrid, start, connectivity: int = 8) -> int:
     """:data:`SLACK` times the 8-connected hops from ``start`` to the farthest free cell it
     reaches (twice that with 4-connected moves), rounded up to a multiple of 50 so that maps of
@@ -112,7 +102,7 @@ def _plan(theta, vocab, nav, O, log_goal, cells, cost, score) -> Plan:
     length = float(np.sum(np.hypot(steps[:, 0], steps[:, 1])) * nav.resolution)
     concept = goal_concept(theta, O, xy[-1])
     return Plan(cells, xy, length, float(score), float(cost), concept,
-                concept_name(theta, vocab, concept), log_goal)
+                name_of(theta.log_W[concept], vocab), log_goal)
 
 
 def plan_paths(theta: Theta, vocab, nav: NavGrid, start_xy, O, *, method: str = "viterbi",

@@ -12,7 +12,7 @@ import numpy as np
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.speech.lattice import best_path
-from spcoa_jax.speech.reading import SYLLABLE_MARK
+from spcoa_jax.speech.reading import SYLLABLE_MARK, syllable_feature_counts
 from spcoa_jax.speech.recognizer import recognize
 from spcoa_jax.speech.segment import segment
 from spcoa_jax.speech.syllables import (
@@ -45,14 +45,11 @@ def with_syllable_features(corpus: Corpus, heard) -> Corpus:
     counting it in each utterance: evidence that a name's variant segmentations share, where a
     Dirichlet over word types sees unrelated words (``geNkaN|wa`` against ``geN|kaNwa``)."""
     seen = sorted({s for u in heard for s in u})
-    column = {s: j for j, s in enumerate(seen)}
-    F = np.zeros((len(heard), len(seen)), np.float32)
-    for t, u in enumerate(heard):
-        for s in u:
-            F[t, column[s]] += 1.0
+    features = tuple(SYLLABLE_MARK + syllables_to_romaji((s,)) for s in seen)
+    F = np.stack([syllable_feature_counts(u, features) for u in heard]).reshape(len(heard), -1)
     return Corpus(np.concatenate([np.asarray(corpus.O, np.float32), F], 1),
-                  corpus.vocab + tuple(SYLLABLE_MARK + syllables_to_romaji((s,)) for s in seen),
-                  list(corpus.syllables) + [(s,) for s in seen], corpus.n_words)
+                  corpus.vocab + features, list(corpus.syllables) + [(s,) for s in seen],
+                  corpus.n_words)
 
 
 def transcript_corpus(sentences) -> Corpus:

@@ -142,3 +142,13 @@ def spellings(word: str) -> tuple[str, str]:
     """(kana, romaji) of a vocabulary word written in either."""
     syllables = text_syllables(word, "vocabulary word")
     return syllables_to_kana(syllables), syllables_to_romaji(syllables)
+
+
+def name_of(log_w, vocab) -> dict:
+    """The name a word distribution gives (log p [V] over ``vocab``): its most probable word,
+    never a syllable feature, as kana and romaji, with that probability."""
+    log_w = np.asarray(log_w, np.float64)
+    words = np.array([not v.startswith(SYLLABLE_MARK) for v in vocab])
+    j = int(np.argmax(np.where(words, log_w, -np.inf)))
+    kana, romaji = spellings(vocab[j])
+    return {"kana": kana, "romaji": romaji, "p": float(np.exp(log_w[j]))}
