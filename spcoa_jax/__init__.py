@@ -14,7 +14,10 @@ _all, __getattr__, __dir__ = exports(__name__, {
     # data: datasets, explicit files, maps, built-in worlds
     "spcoa_jax.world": ["SpCoData", "load_spcodataset", "load_teaching_files", "read_ros_map",
                         "write_ros_map", "make_trial", "make_test_trial"],
-    "spcoa_jax.robot": ["OccupancyGrid", "RangeSensor", "OdometryNoise", "likelihood_field"],
+    "spcoa_jax.robot": ["OccupancyGrid", "RangeSensor", "OdometryNoise", "likelihood_field",
+                        "build_map"],
+    # real robots' laser logs: CARMEN and ROS bags
+    "spcoa_jax.logs": ["LaserLog", "read_log", "split_log"],
     # localization (the test run itself is spcoa_jax.localize.localize: here the name is the
     # subpackage's)
     "spcoa_jax.localize": ["Problem", "world_problem", "data_problem", "trial_problem", "stack",

@@ -1,5 +1,6 @@
-"""The paper's figures (Figs. 4-8, 10, 11) from a ``spcoa run`` folder, and a plan's figure from
-a ``spcoa navigate --out`` folder (``spcoa plot DIR``).
+"""The paper's figures (Figs. 4-8, 10, 11) from a ``spcoa run`` folder, a plan's figure from
+a ``spcoa navigate --out`` folder and a log run's from a ``spcoa localize --log --out`` folder
+(``spcoa plot DIR``).
 
 One function per figure; each takes a :class:`ResultFolder`, reads only the files it needs and
 returns a matplotlib ``Figure`` (drawn without pyplot, so no global state and no display).
@@ -26,6 +27,7 @@ from matplotlib.patches import Ellipse
 from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.results import BASELINE
+from spcoa_jax.localize.log_run import LOG_RUN_JSON, LOG_RUN_NPZ
 from spcoa_jax.metrics import EAR_THRESHOLD_M
 from spcoa_jax.navigate.store import NAVIGATION_JSON, NAVIGATION_NPZ
 from spcoa_jax.speech.syllables import kana_to_syllables, syllables_to_romaji
@@ -546,6 +548,44 @@ def fig_navigation(folder: ResultFolder) -> Figure:
     return fig
 
 
+def fig_log_run(folder: ResultFolder) -> Figure:
+    """A laser log's run of ``spcoa localize --log --out``: the map with the log's reference
+    trajectory and the filter's estimate (left), and the error per scan against the 0.5 m of
+    EAR, with global localization's convergence step (right)."""
+    path = folder.root / LOG_RUN_NPZ
+    z = _npz(path, ("occupancy", "unknown", "resolution", "origin", "reference", "estimates",
+                    "errors"))
+    occ, ref, est, err = z["occupancy"], z["reference"], z["estimates"], z["errors"]
+    _expect(occ.ndim == 2 and ref.shape == est.shape and ref.shape[0] == err.shape[0],
+            "a grid [H, W], and reference, estimates [T, 3] and errors [T] of one run", path,
+            "estimates")
+    result = _json(folder.root / LOG_RUN_JSON)
+    shown = np.where(z["unknown"].astype(bool), 0.5, occ)
+    grid = _grid_map(shown, float(z["resolution"]), np.ravel(z["origin"]))
+    width = _panel_width(grid, 5.5)
+    fig = Figure(figsize=(width + 5.5, 5.8), layout="constrained")
+    ax_map, ax_err = fig.subplots(1, 2, width_ratios=[width, 5.0])
+    _draw_map(ax_map, grid)
+    ax_map.plot(ref[:, 0], ref[:, 1], color="tab:green", lw=1.2, label="reference (corrected)")
+    ax_map.plot(est[:, 0], est[:, 1], color="tab:red", lw=0.8, ls="--", label="MCL estimate")
+    ax_map.plot(*ref[0, :2], "o", color="tab:green", ms=6)
+    ax_map.legend(loc="upper left", fontsize=8)
+    steps = np.arange(err.size)
+    ax_err.semilogy(steps, np.maximum(err, 1e-3), color="tab:red", lw=0.8)
+    ax_err.axhline(EAR_THRESHOLD_M, color="k", lw=0.8, ls=":", label=f"{EAR_THRESHOLD_M} m (EAR)")
+    first = (result.get("per_seed", {}).get("converged_step") or [None])[0]
+    if first is not None:
+        ax_err.axvline(first, color="tab:blue", lw=0.8, label=f"converged, scan {first}")
+    ax_err.set_xlabel("scan")
+    ax_err.set_ylabel("position error [m]")
+    ax_err.legend(loc="upper right", fontsize=8)
+    kind = "global localization" if result.get("global") else "tracking"
+    name = Path(str(result.get("log", "log"))).name
+    ax_err.set_title(f"{name}, {kind}: mean {float(np.mean(err)):.3f} m, "
+                     f"EAR {float(np.mean(err < EAR_THRESHOLD_M)):.3f}", fontsize=10)
+    return fig
+
+
 FIGURES = {
     "fig4_concepts": fig4_concepts,
     "fig5_words": fig5_words,
@@ -557,6 +597,8 @@ FIGURES = {
 """Figure name (the PNG's file name) -> the function that draws it, for a ``spcoa run`` folder."""
 NAVIGATION_FIGURES = {"navigation": fig_navigation}
 """The same for a ``spcoa navigate --out`` folder (one that holds ``navigation.npz``)."""
+LOG_FIGURES = {"log_run": fig_log_run}
+"""The same for a ``spcoa localize --log --out`` folder (one that holds ``log_run.npz``)."""
 
 
 def save_png(fig: Figure, path: Path, dpi: int = 150) -> Path:
@@ -579,9 +621,10 @@ def render(root, out=None, figures=None, trial: int = 0, condition: str | None =
     """
     root = Path(root)
     if not root.is_dir():
-        raise SpcoaError("expected a result folder written by 'spcoa run --out' or "
-                         "'spcoa navigate --out'", path=root)
-    kinds = NAVIGATION_FIGURES if (root / NAVIGATION_NPZ).is_file() else FIGURES
+        raise SpcoaError("expected a result folder written by 'spcoa run --out', "
+                         "'spcoa navigate --out' or 'spcoa localize --log --out'", path=root)
+    kinds = (NAVIGATION_FIGURES if (root / NAVIGATION_NPZ).is_file() else
+             LOG_FIGURES if (root / LOG_RUN_NPZ).is_file() else FIGURES)
     for name in figures or ():
         if name not in kinds:
             raise SpcoaError(f"unknown figure {name!r} for this folder, expected one of "

@@ -21,6 +21,7 @@ from spcoa_jax.errors import SpcoaError
 COMMANDS = {
     "localize": ("spcoa_jax.cli.localize", "Monte Carlo localization and fixed-lag smoothing"),
     "calibrate": ("spcoa_jax.cli.calibrate", "fit sensor and motion parameters to a stream"),
+    "map": ("spcoa_jax.cli.map", "an occupancy grid map from a laser log's known poses"),
     "segment": ("spcoa_jax.cli.segment", "unsupervised word discovery and PAR"),
     "learn": ("spcoa_jax.cli.learn", "learn spatial concepts (Gibbs over many chains)"),
     "run": ("spcoa_jax.cli.run", "config-driven multi-trial sweeps"),

@@ -1,5 +1,5 @@
-"""``spcoa localize``: MCL with fixed-lag smoothing on a built-in world or a dataset stream, and
-concept-aided MCL (the paper's Algorithm 2) against plain MCL with common random numbers."""
+"""``spcoa localize``: MCL with fixed-lag smoothing on a built-in world, a dataset stream or a
+real robot's laser log, and concept-aided MCL (the paper's Algorithm 2) against plain MCL with common random numbers."""
 
 from __future__ import annotations
 
@@ -9,13 +9,26 @@ import json
 import jax
 import jax.numpy as jnp
 
+from spcoa_jax.cli.log_args import add_log_options, load_log, log_report, read_json
 from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.concept_mcl import speech_evidence
+from spcoa_jax.localize.log_run import (
+    LOG_GLOBAL_PARTICLES,
+    LOG_LAG,
+    LOG_PARTICLES,
+    SENSORS,
+    calibrated_preset,
+    log_problem,
+    log_summary,
+    run_log,
+    save_log_run,
+)
 from spcoa_jax.localize.mcl import MCLConfig
-from spcoa_jax.localize.presets import CONCEPT_MCL, SIGVERSE_V2
+from spcoa_jax.localize.presets import CONCEPT_MCL, LASER_LOG, SIGVERSE_V2
 from spcoa_jax.localize.problem import data_problem, tuned, world_problem, world_test_problem
 from spcoa_jax.localize.run import localize_rows, summarize
+from spcoa_jax.world.ros_map import read_ros_map
 from spcoa_jax.world.spcodataset import UNITS, load_spcodataset, position_report
 
 
@@ -23,15 +36,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--world", choices=["room", "floor"], help="a built-in world (one trial per seed)")
     source.add_argument("--data", help="a SpCoDataset folder with stream_data/ (e.g. SIGVerseV2)")
+    source.add_argument("--log", help="a real robot's laser log (CARMEN, plain or .gz; or a ROS "
+                                      "1/2 bag) localized on --map, its reference poses the truth")
+    parser.add_argument("--map", help="with --log: the map_server YAML to localize on (e.g. "
+                                      "'spcoa map --out DIR' wrote DIR/map.yaml)")
+    parser.add_argument("--out", help="with --log: folder for log_run.json and log_run.npz "
+                                      "(the trajectories 'spcoa plot' draws)")
+    parser.add_argument("--sensor", choices=SENSORS, default="field",
+                        help="with --log: weight scans by the likelihood field (default) or the "
+                             "ray-cast beam model (max-range and short readings in its mixture; "
+                             "slower)")
+    parser.add_argument("--calibration", metavar="JSON",
+                        help="with --log: the field and α that 'spcoa calibrate --log' printed "
+                             "(saved to a file) instead of the preset's")
     parser.add_argument("--units", choices=UNITS,
                         help="with --data: unit of the positions (default: the layout's)")
     parser.add_argument("--global", dest="global_start", action="store_true",
                         help="start from particles uniform over free space (global localization)")
-    parser.add_argument("--particles", type=int, default=1000, help="M (default 1000, as in the paper)")
+    parser.add_argument("--particles", type=int,
+                        help=f"M (default 1000, as in the paper; with --log {LOG_PARTICLES}, "
+                             f"and {LOG_GLOBAL_PARTICLES} with --log --global)")
     parser.add_argument("--seeds", type=int, default=1, help="independent trials (default 1)")
     parser.add_argument("--seed-offset", type=int, default=0,
                         help="first seed (explore settings on seeds apart from the reported ones)")
-    parser.add_argument("--lag", type=int, default=100, help="fixed-lag smoother lag (default 100)")
+    parser.add_argument("--lag", type=int,
+                        help=f"fixed-lag smoother lag in steps (default 100; with --log {LOG_LAG}, "
+                             "no smoothing)")
     parser.add_argument("--short-readings", action="store_true",
                         help="with --data: weight scans by the likelihood field with short "
                              "readings (ray-cast table, no beam skipping) instead of the default")
@@ -83,10 +113,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --data: beam skipping's threshold (skip a beam that fewer than "
                         "this fraction of the particles explain; default "
                         f"{SIGVERSE_V2.beam_skip.min_explained:g})")
+    add_log_options(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON line (the default output)")
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.log:
+        return log_main(args)
+    if args.map or args.out:
+        raise SpcoaError("--map and --out go with --log")
+    args.particles = args.particles or 1000
+    args.lag = 100 if args.lag is None else args.lag
     root = jax.random.key(0)
     seeds = range(args.seed_offset, args.seed_offset + args.seeds)
     keys = jax.vmap(lambda s: jax.random.fold_in(root, s))(jnp.arange(seeds.start, seeds.stop))
@@ -137,3 +174,39 @@ def main(args: argparse.Namespace) -> int:
     print(json.dumps(result))
     return 0
 
+
+
+def log_main(args: argparse.Namespace) -> int:
+    """``--log``: MCL over a real log's scans on ``--map``, errors against its reference poses."""
+    if not args.map:
+        raise SpcoaError("--log needs --map (a map_server YAML, e.g. from 'spcoa map')")
+    if args.concepts or args.test_run:
+        raise SpcoaError("--concepts and --test-run are not for --log runs")
+    log = load_log(args)
+    grid = read_ros_map(args.map)
+    preset = LASER_LOG
+    if args.calibration:
+        preset = calibrated_preset(read_json(args.calibration), preset, args.calibration)
+    run = "tracking" if not args.global_start else "global_localization"
+    knobs = {k: v for k, v in (("scan_weight", args.scan_weight),
+                               ("noise_scale", args.noise_scale)) if v is not None}
+    preset = preset._replace(**{run: getattr(preset, run)._replace(**knobs)})
+    problem = log_problem(log, grid, preset, tracking=not args.global_start,
+                          sensor_model=args.sensor)
+    args.lag = LOG_LAG if args.lag is None else args.lag
+    config = MCLConfig(resampler=args.resampler, ess_threshold=args.ess_threshold, lag=args.lag,
+                       inject=args.inject)
+    particles = args.particles or (LOG_GLOBAL_PARTICLES if args.global_start else LOG_PARTICLES)
+    seeds = range(args.seed_offset, args.seed_offset + args.seeds)
+    keys = [jax.random.fold_in(jax.random.key(0), s) for s in seeds]
+    runs = run_log(keys, problem, num_particles=particles, config=config,
+                   global_start=args.global_start)
+    result = {**log_report(log), "map": args.map, "global": args.global_start,
+              "particles": particles, "lag": args.lag,
+              "beams_weighted": int(problem.sensor.angles.shape[0]),
+              "sensor": args.sensor, "calibration": args.calibration, **knobs,
+              **log_summary(log, runs, seeds, args.global_start)}
+    if args.out:
+        save_log_run(args.out, grid, log, runs[0], result)
+    print(json.dumps(result))
+    return 0

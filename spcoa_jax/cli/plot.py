@@ -1,5 +1,6 @@
-"""``spcoa plot DIR``: the paper's figures from a ``spcoa run`` folder, or the plan's figure from
-a ``spcoa navigate --out`` folder, one PNG each."""
+"""``spcoa plot DIR``: the paper's figures from a ``spcoa run`` folder, the plan's figure from
+a ``spcoa navigate --out`` folder, or a log run's from a ``spcoa localize --log --out`` folder,
+one PNG each."""
 
 from __future__ import annotations
 
@@ -8,17 +9,17 @@ import json
 import sys
 import warnings
 
-from spcoa_jax.plots import FIGURES, NAVIGATION_FIGURES, FigureSkipped, render
+from spcoa_jax.plots import FIGURES, LOG_FIGURES, NAVIGATION_FIGURES, FigureSkipped, render
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dir", metavar="DIR", help="result folder written by 'spcoa run --out' "
-                                                   "or 'spcoa navigate --out'")
+    parser.add_argument("dir", metavar="DIR", help="result folder written by 'spcoa run --out', "
+                        "'spcoa navigate --out' or 'spcoa localize --log --out'")
     parser.add_argument("--out", help="folder for the PNGs (default DIR/figures)")
-    parser.add_argument("--figure", action="append", choices=[*FIGURES, *NAVIGATION_FIGURES],
+    parser.add_argument("--figure", action="append", choices=[*FIGURES, *NAVIGATION_FIGURES, *LOG_FIGURES],
                         metavar="NAME",
                         help="draw only this figure (repeatable), its missing inputs then being "
-                             f"errors: {', '.join([*FIGURES, *NAVIGATION_FIGURES])}")
+                             f"errors: {', '.join([*FIGURES, *NAVIGATION_FIGURES, *LOG_FIGURES])}")
     parser.add_argument("--trial", type=int, default=0, help="trial whose artifacts are shown")
     parser.add_argument("--condition", help="'<seg>/spcoa' shown by Figs. 4, 5, 11 "
                                             "(default: latticelm if present)")

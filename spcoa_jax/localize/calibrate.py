@@ -46,7 +46,8 @@ import numpy as np
 import optax
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.localize.presets import SIGVERSE_V2
+from spcoa_jax.localize.log_run import log_problem
+from spcoa_jax.localize.presets import LASER_LOG, SIGVERSE_V2
 from spcoa_jax.localize.problem import field_params
 from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.robot.motion import (
@@ -412,6 +413,14 @@ def dataset_calibration_data(path, track: bool = False,
     known = None if track else np.unique(np.asarray(data.teach_steps))
     return CalibrationData(data.grid, data.sensor, field_params(SIGVERSE_V2.likelihood_field),
                            data.stream, known, MIN_TRANS)
+
+
+def log_calibration_data(log, grid: OccupancyGrid) -> CalibrationData:
+    """A laser log (:class:`~spcoa_jax.logs.laser_log.LaserLog`) on ``grid``, from the log
+    preset's field: its reference poses taken as exact at every scan, the beams MCL weights."""
+    problem = log_problem(log, grid)
+    return CalibrationData(grid, problem.sensor, field_params(LASER_LOG.likelihood_field),
+                           problem.stream, None, 1e-4)
 
 
 def calibrate(data: CalibrationData, *, steps: int = 500, scans: int = 1000,

@@ -103,6 +103,54 @@ class WorldPreset(NamedTuple):
     scan: ScanSetting
 
 
+class MapSetting(NamedTuple):
+    """Occupancy mapping from known poses: cell size and how far a beam is traced (m)."""
+
+    resolution: float
+    trace_range: float
+
+
+class BeamCount(NamedTuple):
+    """beams: MCL weights at most this many beams of a scan, evenly strided."""
+
+    beams: int
+
+
+class CoarseSetting(NamedTuple):
+    """Global localization's first phase (:class:`~spcoa_jax.robot.sensor.CoarseToFine`): the
+    wide field's σ_hit (m) and scan weight, until the particles gather within ``radius`` (m)."""
+
+    sigma_hit: float
+    scan_weight: float
+    radius: float
+
+
+class BeamSetting(NamedTuple):
+    """The beam model's mixture (Probabilistic Robotics table 6.1): weights, σ_hit (m) and the
+    short readings' rate λ_short (1/m)."""
+
+    z_hit: float
+    z_short: float
+    z_max: float
+    z_rand: float
+    sigma_hit: float
+    lambda_short: float
+
+
+class LogPreset(NamedTuple):
+    """Real laser logs' settings (CARMEN, ROS bags): the map built from them, the sensor and
+    motion models, the two kinds of run and global localization's coarse phase."""
+
+    map: MapSetting
+    likelihood_field: FieldSetting
+    scan: BeamCount
+    motion: MotionSetting
+    tracking: RunSetting
+    global_localization: RunSetting
+    coarse: CoarseSetting
+    beam: BeamSetting
+
+
 class SpeechSetting(NamedTuple):
     """epsilon: the probability that a heard name is misrecognized and says nothing of the place
     (:func:`~spcoa_jax.concepts.likelihood.log_p_O_given_x`)."""
@@ -168,5 +216,7 @@ SIGVERSE_V2 = load_preset("sigverse_v2", StreamPreset)
 """SIGVerseV2's stream (``data_problem``)."""
 BUILTIN = load_preset("builtin", WorldPreset)
 """The built-in worlds (``trial_problem``)."""
+LASER_LOG = load_preset("laser_log", LogPreset)
+"""Real laser logs (``log_problem``, ``spcoa map``)."""
 CONCEPT_MCL = load_preset("concept_mcl", ConceptMCLPreset)
 """Concept-aided MCL (``spcoa localize --concepts``)."""

@@ -175,6 +175,33 @@ class Tempered(NamedTuple):
         return self.weight * scan_log_likelihood(self.model, z, x, log_w)
 
 
+class CoarseToFine(NamedTuple):
+    """Two sensor models chosen per scan by how spread the predicted belief is: ``coarse`` (a
+    wide likelihood field, weakly weighted) while the weighted spread of the particles'
+    positions exceeds ``radius`` (m), ``fine`` once they have gathered. A global cloud weighted
+    by the sharp field from the first scan collapses onto whichever wrong pose lines a few
+    beams up with walls (a third of the global runs on the shared real logs); under the wide
+    one the particles near the true pose score too and gather there, and the sharp field then
+    tracks. The spread is the belief's, not any particle's, so the choice is one per scan."""
+
+    coarse: SensorModel
+    fine: SensorModel
+    radius: jnp.ndarray
+
+    def log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] under a uniform belief over ``x``."""
+        return self.belief_log_likelihood(z, x, jnp.full(x.shape[0], -jnp.log(x.shape[0]), x.dtype))
+
+    def belief_log_likelihood(self, z: jnp.ndarray, x: jnp.ndarray, log_w: jnp.ndarray) -> jnp.ndarray:
+        """log p(z_t | x_t) [M] by the coarse or the fine model, as the belief ``log_w`` spreads."""
+        w = jnp.exp(log_w)
+        centred = x[:, :2] - w @ x[:, :2]
+        spread = jnp.sqrt(w @ jnp.sum(centred * centred, axis=1))
+        return jax.lax.cond(spread > self.radius,
+                            lambda: scan_log_likelihood(self.coarse, z, x, log_w),
+                            lambda: scan_log_likelihood(self.fine, z, x, log_w))
+
+
 def scan_log_likelihood(model: SensorModel, z: jnp.ndarray, x: jnp.ndarray,
                         log_w: jnp.ndarray) -> jnp.ndarray:
     """log p(z_t | x_t) [M] as MCL weights particles ``x [M, 3]`` whose predicted normalized

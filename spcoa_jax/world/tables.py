@@ -54,7 +54,7 @@ def read_table(path: Path, encoding: str | None = None, *, heading: bool = False
 
 
 def parse_table(lines: list[tuple[int, str]], path: Path, *, heading: bool = False) -> np.ndarray:
-    if heading and lines and not any(_is_number(c) for c in cells(lines[0][1])):
+    if heading and lines and not any(is_number(c) for c in cells(lines[0][1])):
         lines = lines[1:]
     if not lines:
         raise SpcoaError("expected at least one row of numbers, the file is empty", path=path)
@@ -93,7 +93,7 @@ def read_values(path: Path, encoding: str | None = None) -> np.ndarray:
 
 
 def _numbers(row: list[str], path: Path, line: int) -> np.ndarray:
-    bad = next((c for c in row if not _is_number(c)), None)
+    bad = next((c for c in row if not is_number(c)), None)
     if bad is not None:
         raise SpcoaError(f"expected a number, got {bad!r}", path=path, line=line)
     values = np.array(row, dtype=np.float64)
@@ -102,7 +102,8 @@ def _numbers(row: list[str], path: Path, line: int) -> np.ndarray:
     return values
 
 
-def _is_number(cell: str) -> bool:
+def is_number(cell: str) -> bool:
+    """Whether ``cell`` reads as a float (the tables' and the CARMEN reader's test)."""
     try:
         float(cell)
     except ValueError:
