@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from laser_logs import carmen_lines, known_run, write_carmen
+from laser_logs import carmen_lines, known_run, write_carmen, write_known_bag
 
 from spcoa_jax.cli import main as spcoa
 from spcoa_jax.cli.log_args import parse_slice
@@ -78,6 +78,26 @@ def test_map_localize_and_plot_end_to_end(tmp_path, capsys):
     assert json.loads((tmp_path / "run" / "log_run.json").read_text()) == result
     assert spcoa(["plot", str(tmp_path / "run"), "--dpi", "40"]) == 0
     assert (tmp_path / "run" / "figures" / "log_run.png").stat().st_size > 1000
+
+
+def test_a_bag_maps_and_localizes_as_its_carmen_log(tmp_path, capsys):
+    """The same run as a ROS 2 bag and as a CARMEN log: the same LaserLog, and the bag goes
+    through spcoa map and spcoa localize --log."""
+    from spcoa_jax.logs import read_log
+
+    run = known_run(steps=40)
+    bag = write_known_bag(tmp_path / "room_bag", run)
+    from_bag = read_log(bag)
+    from_carmen = read_log(write_carmen(tmp_path / "room.log", carmen_lines(run)))
+    for name in ("ranges", "pose", "odometry", "angles"):
+        np.testing.assert_allclose(getattr(from_bag, name), getattr(from_carmen, name), atol=1e-4)
+    assert spcoa(["map", "--log", str(bag), "--out", str(tmp_path / "map"),
+                  "--scan-range", "::2"]) == 0
+    capsys.readouterr()
+    assert spcoa(["localize", "--log", str(bag), "--map", str(tmp_path / "map" / "map.yaml"),
+                  "--scan-range", "1::2", "--particles", str(PARTICLES)]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["log_notes"]["format"] == "ROS 2 bag" and result["EAR"] == 1.0
 
 
 def test_localize_log_needs_a_map(tmp_path, capsys):

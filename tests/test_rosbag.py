@@ -7,10 +7,10 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
+from laser_logs import BagMessages
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.logs.laser_log import read_log
@@ -22,8 +22,6 @@ RANGE_MIN, RANGE_MAX = 0.1, 10.0
 ANGLE_MIN, ANGLE_INC = -1.2, 2.4 / 29
 MAP_TO_ODOM = np.array([2.0, -1.0, 0.4])
 LASER = np.array([0.1, 0.0, 0.0])  # base_link → laser
-TF_TYPES = {"tf/msg/tfMessage": "geometry_msgs/TransformStamped[] transforms",
-            "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms"}
 
 
 class Run(NamedTuple):
@@ -69,56 +67,13 @@ def expected_ranges(ranges, max_range=RANGE_MAX):
     return np.where(bad, np.float32(max_range), ranges)
 
 
-class _Msgs:
-    """Message builders for one typestore (ROS 1's headers carry a seq, ROS 2's do not)."""
-
-    def __init__(self, ros: int, tf_type: str):
-        self.ts = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
-        if tf_type not in self.ts.types:  # Noetic's store has no tf types
-            self.ts.register(get_types_from_msg(TF_TYPES[tf_type], tf_type))
-        self.ros, self.types = ros, self.ts.types
-
-    def serialize(self, msg, msgtype):
-        if self.ros == 1:
-            return self.ts.serialize_ros1(msg, msgtype)
-        return self.ts.serialize_cdr(msg, msgtype)
-
-    def header(self, ns, frame):
-        t = self.types
-        stamp = t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
-        seq = {"seq": 0} if self.ros == 1 else {}
-        return t["std_msgs/msg/Header"](**seq, stamp=stamp, frame_id=frame)
-
-    def quaternion(self, yaw):
-        return self.types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=np.sin(yaw / 2),
-                                                          w=np.cos(yaw / 2))
-
-    def scan(self, ns, ranges):
-        return self.types["sensor_msgs/msg/LaserScan"](
-            header=self.header(ns, "laser"), angle_min=ANGLE_MIN,
-            angle_max=ANGLE_MIN + ANGLE_INC * (ranges.size - 1), angle_increment=ANGLE_INC,
-            time_increment=0.0, scan_time=0.1, range_min=RANGE_MIN, range_max=RANGE_MAX,
-            ranges=np.asarray(ranges, np.float32), intensities=np.zeros(0, np.float32))
-
-    def odometry(self, ns, pose):
-        t = self.types
-        point = t["geometry_msgs/msg/Point"](x=pose[0], y=pose[1], z=0.0)
-        inner = t["geometry_msgs/msg/Pose"](position=point, orientation=self.quaternion(pose[2]))
-        still = t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
-        twist = t["geometry_msgs/msg/Twist"](linear=still, angular=still)
-        return t["nav_msgs/msg/Odometry"](
-            header=self.header(ns, "odom"), child_frame_id="base_link",
-            pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=inner, covariance=np.zeros(36)),
-            twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist,
-                                                             covariance=np.zeros(36)))
-
-    def transform(self, ns, parent, child, pose):
-        t = self.types
-        move = t["geometry_msgs/msg/Transform"](
-            translation=t["geometry_msgs/msg/Vector3"](x=pose[0], y=pose[1], z=0.0),
-            rotation=self.quaternion(pose[2]))
-        return t["geometry_msgs/msg/TransformStamped"](header=self.header(ns, parent),
-                                                       child_frame_id=child, transform=move)
+def scan_message(m, ns, ranges):
+    """A LaserScan of the synthetic run's geometry."""
+    return m.types["sensor_msgs/msg/LaserScan"](
+        header=m.header(ns, "laser"), angle_min=ANGLE_MIN,
+        angle_max=ANGLE_MIN + ANGLE_INC * (ranges.size - 1), angle_increment=ANGLE_INC,
+        time_increment=0.0, scan_time=0.1, range_min=RANGE_MIN, range_max=RANGE_MAX,
+        ranges=np.asarray(ranges, np.float32), intensities=np.zeros(0, np.float32))
 
 
 def write_test_bag(path, scans, *, ros=2, tf=True, tf_type="tf2_msgs/msg/TFMessage",
@@ -128,7 +83,7 @@ def write_test_bag(path, scans, *, ros=2, tf=True, tf_type="tf2_msgs/msg/TFMessa
     of ``scan_topics``; odometry at 20 Hz from ``odom_from`` s; with ``tf``, map→odom (constant)
     and odom→base_link (the odometry) on /tf and a static base_link→laser (``laser``) on
     /tf_static."""
-    m = _Msgs(ros, tf_type)
+    m = BagMessages(ros, tf_type)
     writer = Writer1(path) if ros == 1 else Writer2(
         path, version=9, storage_plugin=StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3)
     scan_ns = [EPOCH_NS + k * SCAN_NS + SCAN_SHIFT_NS for k in range(len(scans))]
@@ -136,7 +91,7 @@ def write_test_bag(path, scans, *, ros=2, tf=True, tf_type="tf2_msgs/msg/TFMessa
                if j * ODOM_NS >= odom_from * 1e9]
     odom = odom_pose((np.array(odom_ns) - EPOCH_NS) * 1e-9)
     messages = []  # (ns, topic, message)
-    messages += [(ns, topic, m.scan(ns, r)) for ns, r in zip(scan_ns, scans)
+    messages += [(ns, topic, scan_message(m, ns, r)) for ns, r in zip(scan_ns, scans)
                  for topic in scan_topics]
     messages += [(ns, "/odom", m.odometry(ns, p)) for ns, p in zip(odom_ns, odom)]
     if tf:
