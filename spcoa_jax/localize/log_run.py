@@ -41,9 +41,8 @@ LOG_LAG = 0  # and no smoother: on the shared logs it made the error worse at ev
 # (Intel's odd scans: 0.041 m filtered, 0.061 m smoothed at lag 10, 0.070 m at 30; docs/log.md)
 LOG_RUN_JSON, LOG_RUN_NPZ = "log_run.json", "log_run.npz"
 CONVERGED_STEPS = 10  # global localization has converged once the error stays < 0.5 m this long
-
-
-CALIBRATED_FIELD = ("z_hit", "z_rand", "z_max", "sigma_hit")
+CALIBRATED_FIELD = ("z_hit", "z_rand", "z_max", "sigma_hit")  # what --calibration replaces
+SENSORS = ("field", "beam")  # spcoa localize --log --sensor
 
 
 def calibrated_preset(fitted: dict, preset: LogPreset = LASER_LOG, path=None) -> LogPreset:
@@ -62,9 +61,6 @@ def calibrated_preset(fitted: dict, preset: LogPreset = LASER_LOG, path=None) ->
 def beam_stride(beams: int, most: int) -> int:
     """The stride that weights at most ``most`` of a scan's ``beams``."""
     return max(1, -(-beams // most))
-
-
-SENSORS = ("field", "beam")  # spcoa localize --log --sensor
 
 
 def scan_model(grid: OccupancyGrid, sensor: RangeSensor, preset: LogPreset, kind: str,
