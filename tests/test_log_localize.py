@@ -91,10 +91,10 @@ def test_a_bag_maps_and_localizes_as_its_carmen_log(tmp_path, capsys):
     from_carmen = read_log(write_carmen(tmp_path / "room.log", carmen_lines(run)))
     for name in ("ranges", "pose", "odometry", "angles"):
         np.testing.assert_allclose(getattr(from_bag, name), getattr(from_carmen, name), atol=1e-4)
-    assert spcoa(["map", "--log", str(bag), "--out", str(tmp_path / "map"),
+    assert spcoa(["map", "--bag", str(bag), "--out", str(tmp_path / "map"),
                   "--scan-range", "::2"]) == 0
     capsys.readouterr()
-    assert spcoa(["localize", "--log", str(bag), "--map", str(tmp_path / "map" / "map.yaml"),
+    assert spcoa(["localize", "--bag", str(bag), "--map", str(tmp_path / "map" / "map.yaml"),
                   "--scan-range", "1::2", "--particles", str(PARTICLES)]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["log_notes"]["format"] == "ROS 2 bag" and result["EAR"] == 1.0
@@ -103,7 +103,10 @@ def test_a_bag_maps_and_localizes_as_its_carmen_log(tmp_path, capsys):
 def test_localize_log_needs_a_map(tmp_path, capsys):
     path = write_carmen(tmp_path / "room.log", carmen_lines(known_run(steps=4)))
     assert spcoa(["localize", "--log", str(path), "--out", str(tmp_path / "run")]) == 2
-    assert "--log needs --map" in capsys.readouterr().err
+    assert "--log and --bag need --map" in capsys.readouterr().err
+    # --bag refuses what is not a bag, writing nothing
+    assert spcoa(["map", "--bag", str(path), "--out", str(tmp_path / "map")]) == 2
+    assert "not a ROS bag" in capsys.readouterr().err and not (tmp_path / "map").exists()
     assert not (tmp_path / "run").exists()
 
 

@@ -6,7 +6,13 @@ from __future__ import annotations
 import argparse
 import json
 
-from spcoa_jax.cli.log_args import add_log_options, load_log, log_report
+from spcoa_jax.cli.log_args import (
+    add_log_options,
+    add_log_sources,
+    load_log,
+    log_path,
+    log_report,
+)
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.calibrate import (
     calibrate,
@@ -22,8 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--world", choices=["room", "floor"], help="a built-in world trial (exact poses)")
     source.add_argument("--data", help="a SpCoDataset folder with stream_data/ (e.g. SIGVerseV2)")
-    source.add_argument("--log", help="a real robot's laser log (CARMEN or ROS bag) on --map, "
-                                      "fitted at its reference poses")
+    add_log_sources(source)  # on --map, fitted at its reference poses
     parser.add_argument("--map", help="with --log: the map_server YAML (e.g. from 'spcoa map')")
     parser.add_argument("--units", choices=UNITS,
                         help="with --data: unit of the positions (default: the layout's)")
@@ -51,9 +56,10 @@ def main(args: argparse.Namespace) -> int:
     positions = {}
     if args.world:
         data = world_calibration_data(args.world, args.seed)
-    elif args.log:
+    elif log_path(args):
         if not args.map:
-            raise SpcoaError("--log needs --map (a map_server YAML, e.g. from 'spcoa map')")
+            raise SpcoaError("--log and --bag need --map (a map_server YAML, e.g. from "
+                             "'spcoa map')")
         log = load_log(args)
         positions = log_report(log)
         data = log_calibration_data(log, read_ros_map(args.map))
@@ -63,5 +69,6 @@ def main(args: argparse.Namespace) -> int:
         data = dataset_calibration_data(args.data, track=args.track, data=dataset)
     fitted = calibrate(data, steps=args.steps, scans=args.scans, fov_deg=args.fov_deg,
                        short=args.short, range_bias=args.range_bias)
-    print(json.dumps({"source": args.world or str(args.data or args.log), **positions, **fitted}))
+    source = args.world or str(args.data or log_path(args))
+    print(json.dumps({"source": source, **positions, **fitted}))
     return 0

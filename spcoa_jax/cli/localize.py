@@ -9,7 +9,14 @@ import json
 import jax
 import jax.numpy as jnp
 
-from spcoa_jax.cli.log_args import add_log_options, load_log, log_report, read_json
+from spcoa_jax.cli.log_args import (
+    add_log_options,
+    add_log_sources,
+    load_log,
+    log_path,
+    log_report,
+    read_json,
+)
 from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.concept_mcl import speech_evidence
@@ -36,8 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--world", choices=["room", "floor"], help="a built-in world (one trial per seed)")
     source.add_argument("--data", help="a SpCoDataset folder with stream_data/ (e.g. SIGVerseV2)")
-    source.add_argument("--log", help="a real robot's laser log (CARMEN, plain or .gz; or a ROS "
-                                      "1/2 bag) localized on --map, its reference poses the truth")
+    add_log_sources(source)  # localized on --map, its reference poses the truth
     parser.add_argument("--map", help="with --log: the map_server YAML to localize on (e.g. "
                                       "'spcoa map --out DIR' wrote DIR/map.yaml)")
     parser.add_argument("--out", help="with --log: folder for log_run.json and log_run.npz "
@@ -118,10 +124,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.log:
+    if log_path(args):
         return log_main(args)
     if args.map or args.out:
-        raise SpcoaError("--map and --out go with --log")
+        raise SpcoaError("--map and --out go with --log or --bag")
     args.particles = args.particles or 1000
     args.lag = 100 if args.lag is None else args.lag
     root = jax.random.key(0)
@@ -179,7 +185,8 @@ def main(args: argparse.Namespace) -> int:
 def log_main(args: argparse.Namespace) -> int:
     """``--log``: MCL over a real log's scans on ``--map``, errors against its reference poses."""
     if not args.map:
-        raise SpcoaError("--log needs --map (a map_server YAML, e.g. from 'spcoa map')")
+        raise SpcoaError("--log and --bag need --map (a map_server YAML, e.g. from "
+                         "'spcoa map')")
     if args.concepts or args.test_run:
         raise SpcoaError("--concepts and --test-run are not for --log runs")
     log = load_log(args)

@@ -10,7 +10,20 @@ from pathlib import Path
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.logs.laser_log import LaserLog, read_log, split_log
+from spcoa_jax.logs.laser_log import LaserLog, is_bag, read_log, split_log
+
+
+def add_log_sources(group) -> None:
+    """``--log`` and ``--bag`` in ``group`` (a parser or a mutually exclusive group)."""
+    group.add_argument("--log", help="a real robot's laser log: a CARMEN log (plain or .gz) or a "
+                                     "ROS 1/2 bag, by what the file is")
+    group.add_argument("--bag", help="a ROS 1 bag (.bag) or a ROS 2 bag (its folder, .db3 or "
+                                     ".mcap): as --log, refused if it is not a bag")
+
+
+def log_path(args: argparse.Namespace) -> str | None:
+    """The log the command was given (``--log`` or ``--bag``), if any."""
+    return getattr(args, "log", None) or getattr(args, "bag", None)
 
 
 def add_log_options(parser: argparse.ArgumentParser) -> None:
@@ -34,8 +47,13 @@ def add_log_options(parser: argparse.ArgumentParser) -> None:
 
 
 def load_log(args: argparse.Namespace, path: str | None = None) -> LaserLog:
-    """The log of ``--log`` (or ``path``) with the options, cut to ``--scan-range``."""
-    log = read_log(path or args.log, max_range=args.max_range, laser=args.laser,
+    """The log of ``--log`` or ``--bag`` (or ``path``) with the options, cut to
+    ``--scan-range``."""
+    path = path or log_path(args)
+    if getattr(args, "bag", None) and not is_bag(Path(path)):
+        raise SpcoaError("not a ROS bag (expected a .bag, .db3 or .mcap file, or a folder with "
+                         "metadata.yaml)", path=path)
+    log = read_log(path, max_range=args.max_range, laser=args.laser,
                    scan_topic=args.scan_topic, odom_topic=args.odom_topic,
                    map_frame=args.map_frame, base_frame=args.base_frame)
     if args.scan_range:

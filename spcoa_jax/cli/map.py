@@ -11,7 +11,7 @@ from pathlib import Path
 import jax
 
 from spcoa_jax.atomic import write_atomic
-from spcoa_jax.cli.log_args import add_log_options, load_log, log_report
+from spcoa_jax.cli.log_args import add_log_options, add_log_sources, load_log, log_report
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import LASER_LOG
 from spcoa_jax.logs.laser_log import has_reference, log_sensor
@@ -21,8 +21,7 @@ from spcoa_jax.world.ros_map import write_ros_map
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--log", required=True,
-                        help="a CARMEN log (plain or .gz) or a ROS 1/2 bag with reference poses")
+    add_log_sources(parser.add_mutually_exclusive_group(required=True))
     parser.add_argument("--out", required=True, help="folder for map.yaml, map.pgm, map.json")
     parser.add_argument("--resolution", type=float, default=LASER_LOG.map.resolution,
                         help=f"metres a cell (default {LASER_LOG.map.resolution:g})")

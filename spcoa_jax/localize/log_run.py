@@ -179,8 +179,8 @@ def run_summary(log: LaserLog, run: LogRun, global_start: bool) -> dict:
 
 def log_summary(log: LaserLog, runs: list[LogRun], seeds, global_start: bool) -> dict:
     """The JSON of a log's runs: each metric's mean over the seeds (a single seed's own value;
-    None if a run has none: a global run that never converged), the seeds' own values under ``per_seed``, and the log's
-    steps, duration and compile time."""
+    None if a run has none: a global run that never converged), the seeds' own values under
+    ``per_seed``, and the log's steps, duration and compile time."""
     rows = [run_summary(log, run, global_start) for run in runs]
     per_seed = {k: [row[k] for row in rows] for k in rows[0]}
     mean = rows[0] if len(rows) == 1 else {
