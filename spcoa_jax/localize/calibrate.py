@@ -46,9 +46,10 @@ import numpy as np
 import optax
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.localize.log_run import log_problem
+from spcoa_jax.localize.log_run import log_geometry
 from spcoa_jax.localize.presets import LASER_LOG, SIGVERSE_V2
 from spcoa_jax.localize.problem import field_params
+from spcoa_jax.logs.laser_log import MIN_TRANS as MIN_TRANS_LOG
 from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.robot.motion import (
     OdometryNoise,
@@ -418,9 +419,9 @@ def dataset_calibration_data(path, track: bool = False,
 def log_calibration_data(log, grid: OccupancyGrid) -> CalibrationData:
     """A laser log (:class:`~spcoa_jax.logs.laser_log.LaserLog`) on ``grid``, from the log
     preset's field: its reference poses taken as exact at every scan, the beams MCL weights."""
-    problem = log_problem(log, grid)
-    return CalibrationData(grid, problem.sensor, field_params(LASER_LOG.likelihood_field),
-                           problem.stream, None, 1e-4)
+    sensor, stream = log_geometry(log)
+    return CalibrationData(grid, sensor, field_params(LASER_LOG.likelihood_field), stream, None,
+                           MIN_TRANS_LOG)
 
 
 def calibrate(data: CalibrationData, *, steps: int = 500, scans: int = 1000,

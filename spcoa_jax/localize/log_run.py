@@ -33,6 +33,7 @@ from spcoa_jax.robot.sensor import (
     likelihood_field,
     ray_caster,
 )
+from spcoa_jax.world.stream import Stream
 
 LOG_PARTICLES = 5000  # spcoa localize --log's default M, tracking
 LOG_GLOBAL_PARTICLES = 20000  # and with --global: 5,000 found the robot within the first 10 %
@@ -80,6 +81,13 @@ def scan_model(grid: OccupancyGrid, sensor: RangeSensor, preset: LogPreset, kind
     return Tempered(model, jnp.float32(weight))
 
 
+def log_geometry(log: LaserLog, preset: LogPreset = LASER_LOG) -> tuple[RangeSensor, Stream]:
+    """The beams MCL weights (at most the preset's count, evenly strided) and the log's stream
+    over them."""
+    stride = beam_stride(log.ranges.shape[1], preset.scan.beams)
+    return log_sensor(log, stride), log_stream(log, stride)
+
+
 def log_problem(log: LaserLog, grid: OccupancyGrid, preset: LogPreset = LASER_LOG,
                 tracking: bool = True, sensor_model: str = "field") -> Problem:
     """The localization problem of ``log`` on ``grid``: the likelihood field of the preset over
@@ -89,8 +97,7 @@ def log_problem(log: LaserLog, grid: OccupancyGrid, preset: LogPreset = LASER_LO
     if not has_reference(log):
         raise SpcoaError("the log has scans without a reference pose to measure errors against",
                          path=log.path)
-    stride = beam_stride(log.ranges.shape[1], preset.scan.beams)
-    sensor = log_sensor(log, stride)
+    sensor, stream = log_geometry(log, preset)
     run = preset.tracking if tracking else preset.global_localization
     fine = scan_model(grid, sensor, preset, sensor_model, run.scan_weight)
     model = fine
@@ -100,7 +107,6 @@ def log_problem(log: LaserLog, grid: OccupancyGrid, preset: LogPreset = LASER_LO
         model = CoarseToFine(Tempered(likelihood_field(grid, sensor, field_params(wide)),
                                       jnp.float32(coarse.scan_weight)), fine,
                              jnp.float32(coarse.radius))
-    stream = log_stream(log, stride)
     return Problem(grid, sensor, model,
                    make_noise(*(run.noise_scale * a for a in preset.motion.alpha)), stream,
                    np.zeros(0, int), np.ones(log.scans, bool), ())

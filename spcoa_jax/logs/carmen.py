@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.logs.laser_log import LaserLog
+from spcoa_jax.logs.laser_log import LaserLog, wrap
 from spcoa_jax.world.tables import is_number
 
 LASERS = {"front": ("FLASER", "ROBOTLASER1"), "rear": ("RLASER", "ROBOTLASER2")}
@@ -200,7 +200,7 @@ def _odometry(scans: list[_Scan], odom, path, notes) -> np.ndarray:
     odom = np.array(odom, np.float64)
     before = np.searchsorted(odom[:, 0], [s.order for s in scans]) - 1
     out = odom[np.maximum(before, 0), 2:5]
-    out[:, 2] = (out[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    out[:, 2] = wrap(out[:, 2])
     return out
 
 

@@ -81,7 +81,7 @@ def log_sensor(log: LaserLog, beam_stride: int = 1) -> RangeSensor:
                        jnp.float32(log.max_range), jnp.asarray(log.offset, jnp.float32))
 
 
-MIN_TRANS = 1e-4
+MIN_TRANS = 1e-4  # a step moving less (m) is a turn in place: its δrot1 would be noise
 
 
 def log_stream(log: LaserLog, beam_stride: int = 1) -> Stream:
@@ -105,6 +105,11 @@ def split_log(log: LaserLog, start: int, stop: int | None = None, step: int = 1)
     span = float(time.max() - time.min()) if log.duration_s is not None and time.size else None
     return log._replace(time=time, ranges=log.ranges[keep], odometry=log.odometry[keep],
                         pose=log.pose[keep], duration_s=span)
+
+
+def wrap(a: np.ndarray) -> np.ndarray:
+    """Angles to [-π, π), on the host (the log readers' headings)."""
+    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 def has_reference(log: LaserLog) -> bool:

@@ -27,7 +27,7 @@ from rosbags.rosbag2 import ReaderError as Ros2ReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from spcoa_jax.errors import SpcoaError
-from spcoa_jax.logs.laser_log import LaserLog
+from spcoa_jax.logs.laser_log import LaserLog, wrap
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -197,17 +197,12 @@ def _series(rows) -> _Series:
     return _Series(a[:, 0], a[:, 1:4])
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles to [-π, π)."""
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
 def _interp(series: _Series, times: np.ndarray) -> np.ndarray:
     """[T, 3] the series at ``times``: linear between stamps, yaw unwrapped first (so a turn
     through ±π does not swing back through 0), clamped to the ends outside the span."""
     yaw = np.unwrap(series.pose[:, 2])
     out = [np.interp(times, series.time, series.pose[:, k]) for k in (0, 1)]
-    return np.stack([*out, _wrap(np.interp(times, series.time, yaw))], axis=-1)
+    return np.stack([*out, wrap(np.interp(times, series.time, yaw))], axis=-1)
 
 
 def _outside(series: _Series, times: np.ndarray) -> np.ndarray:
@@ -218,13 +213,13 @@ def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """[T, 3] pose b (in a's frame) in a's parent frame."""
     c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
     return np.stack([a[:, 0] + c * b[:, 0] - s * b[:, 1], a[:, 1] + s * b[:, 0] + c * b[:, 1],
-                     _wrap(a[:, 2] + b[:, 2])], axis=-1)
+                     wrap(a[:, 2] + b[:, 2])], axis=-1)
 
 
 def _inverse(a: np.ndarray) -> np.ndarray:
     """[T, 3] the parent frame in the child's (for a tf edge walked against its direction)."""
     c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    return np.stack([-c * a[:, 0] - s * a[:, 1], s * a[:, 0] - c * a[:, 1], _wrap(-a[:, 2])],
+    return np.stack([-c * a[:, 0] - s * a[:, 1], s * a[:, 0] - c * a[:, 1], wrap(-a[:, 2])],
                     axis=-1)
 
 
