@@ -5,11 +5,16 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from spcoa_jax.cli import main
-from spcoa_jax.speech.lattice import chain
+from spcoa_jax.speech.lattice import best_path, chain
+from spcoa_jax.speech.lattice_folder import read_lattice_dir
 from spcoa_jax.speech.openfst import write_openfst, write_symbols
 from spcoa_jax.speech.openfst_binary import write_fst_binary
-from spcoa_jax.speech.syllables import kana_to_syllables
+from spcoa_jax.speech.par import par_batch
+from spcoa_jax.speech.syllables import kana_to_syllables, sentence_to_words
+from spcoa_jax.world.spcodataset import load_spcodataset
 
 SENTENCES = ["ここ わ だいどころ", "だいどころ です", "げんかん です", "ここ わ げんかん"]
 
@@ -150,3 +155,77 @@ def test_learn_reads_sentences_in_romaji_as_segment_writes_them(tmp_path, capsys
     code, err = _run(capsys, "learn", "--positions", str(f / "p.txt"), "--sentences",
                      str(f / "m.txt"), *SHORT)
     assert code == 2 and "m.txt" in err and "utterance 2" in err and "not both" in err
+
+
+RUN_LATTICES = """
+[experiment]
+name = "real lattices"
+trials = 1
+out = "{out}"
+[world]
+source = "dataset"
+[dataset]
+path = "{data}"
+lattices = "{lattices}"
+[teaching]
+positions = "dataset"
+[speech]
+methods = ["lattice", "bos"]
+iterations = 2
+[gibbs]
+models = ["spcoa"]
+chains = 2
+iterations = 3
+"""
+
+
+def test_run_learns_from_a_datasets_real_lattices(tmp_path, capsys, step30_path):
+    """``dataset.lattices`` in ``spcoa run``: a building given as SpCoDataset teaching files (the
+    30 albert-B transcripts, labelled by the place they name, at positions made up here; no
+    stream) learns from the authors' real Julius lattices, not the simulated recognizer's; its
+    localization is skipped and the summary says so; the names come out; a folder of another
+    length is refused."""
+    lattices = step30_path / "fst_gmm"
+    data = tmp_path / "building"
+    data.mkdir()
+    place = [0] * 4 + [1] * 4 + [0] + [2] * 2 + [3] * 5 + [4] * 3 + [3] * 2 + [4] * 2 + [5] * 5 \
+        + [6] * 2
+    (data / "Data_position_Xt.csv").write_text("".join(
+        f"{4.0 * (k % 3)},{4.0 * (k // 3) + 0.1 * j}\n" for j, k in enumerate(place)))
+    (data / "Data_words_jp.csv").write_bytes((step30_path / "reference.txt").read_bytes())
+    (data / "Correct_categorize_Ct.csv").write_text("".join(f"{k}\n" for k in place))
+    (data / "Correct_place_names_list_jp.csv").write_text(
+        "kyouyuuseki\nkyuukeijo\nroboqtookiba\nikidomari\nmiitiNgusupeisu\n"
+        "kyouiNkeNkyuushitsu\npuriNtaabeya\n")
+    config = tmp_path / "run.toml"
+    config.write_text(RUN_LATTICES.format(out=tmp_path / "out", data=data, lattices=lattices))
+    code, printed = _run(capsys, "run", str(config), "--quiet", "--json")
+    assert code == 0, printed
+    summary = printed["summary"]
+    assert set(summary) >= {"lattice/spcoa", "bos/spcoa", "names"}
+    assert "mcl_baseline" not in summary and "loc_error_m" not in summary["lattice/spcoa"]
+    assert summary["notes"] and "localization skipped" in summary["notes"][0]
+    lines = [json.loads(s) for s in (tmp_path / "out" / "results.jsonl").read_text().splitlines()]
+    assert [r["condition"] for r in lines] == ["lattice/spcoa", "bos/spcoa"]
+    # bos words are the syllables of each lattice's best path: its PAR is that of Julius's real
+    # 1-best against the transcripts
+    reference = [sentence_to_words(t) for t in load_spcodataset(data).sentences]
+    best = [[(s,) for s in best_path(lat)] for lat in read_lattice_dir(lattices)]
+    assert lines[1]["PAR_sentence"] == pytest.approx(float(par_batch(reference, best).mean()),
+                                                     abs=1e-6)
+    assert all(isinstance(n["romaji"], str) for n in summary["names"]["lattice/spcoa"].values())
+    # a rerun resumes: nothing left to do, the same summary
+    code, again = _run(capsys, "run", str(config), "--quiet", "--json")
+    assert code == 0 and again["summary"] == summary
+    # no stream to smooth teaching positions on
+    code, err = _run(capsys, "run", str(config), "--set", "teaching.positions=smoother",
+                     "--set", f"experiment.out={tmp_path / 'o1'}", "--quiet")
+    assert code == 2 and "no stream_data/ and map" in err and "teaching.positions" in err
+    # 29 lines of teaching for 30 lattices
+    for name in ("Data_position_Xt.csv", "Data_words_jp.csv", "Correct_categorize_Ct.csv"):
+        path = data / name
+        path.write_bytes(b"".join(path.read_bytes().splitlines(True)[:29]))
+    code, err = _run(capsys, "run", str(config), "--set", f"experiment.out={tmp_path / 'o2'}",
+                     "--quiet")
+    assert code == 2 and "30 lattices for the dataset's 29 utterances" in err
+    assert "fst_gmm" in err

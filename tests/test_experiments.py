@@ -83,6 +83,10 @@ BAD = [
     ("[sweep]\n\"speech.noise\" = 1.0\n", "sweep.speech.noise", "non-empty list"),
     ("experiment = 3\n", "experiment", "expected a table"),
     ("[teaching]\npositions = \"dataset\"\n", "teaching.positions", "need world.source"),
+    ("[dataset]\nlattices = \"/\"\n", "dataset.lattices", "need world.source"),
+    ("[world]\nsource = \"dataset\"\n[dataset]\npath = \"/\"\nlattices = \"/nonexistent/lat\"\n",
+     "dataset.lattices", "does not exist"),
+    ("[dataset]\nlattice_format = \"htk\"\n", "dataset.lattice_format", "expected one of"),
 ]
 
 

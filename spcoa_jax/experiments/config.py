@@ -24,6 +24,7 @@ from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
 from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import CONCEPT_MCL
+from spcoa_jax.speech.lattice_folder import FORMATS
 from spcoa_jax.speech.segment import METHODS, TYPE_MOVES
 from spcoa_jax.tomlfile import read_toml
 
@@ -58,6 +59,10 @@ class World:
 class Dataset:
     path: str = ""           # SpCoDataset folder; "" = $SPCOA_DATA/SpCoDataset/SIGVerseV2
     units: str = ""          # unit of its positions files: "m" | "cm"; "" = the layout's own
+    lattices: str = ""       # a folder of the dataset's real lattices (one per utterance, in its
+                             # order: NNN.txt / NNN.fst, fstlist.txt): the methods segment these
+                             # instead of the simulated recognizer's; "" = simulated
+    lattice_format: str = "auto"  # "auto" | "txt" (OpenFST text) | "fst" (OpenFST binary)
 
 
 @dataclass(frozen=True)
@@ -170,6 +175,7 @@ class Config:
 
 _CHOICES = {
     "world.source": SOURCES, "teaching.positions": POSITIONS, "dataset.units": ("", "m", "cm"),
+    "dataset.lattice_format": FORMATS,
     "speech.methods": METHODS, "gibbs.models": MODELS, "stress.models": STRESS_MODELS,
     "gibbs.select": SELECTIONS,
     "gibbs.sampler": SAMPLERS, "gibbs.words": WORD_MODES,
@@ -279,11 +285,17 @@ def _check_dataset(config: Config, where) -> Config:
         if config.teaching.positions == "dataset":
             raise SpcoaError("'dataset' positions need world.source = \"dataset\"", path=where,
                              key="teaching.positions")
+        if config.dataset.lattices:
+            raise SpcoaError("a dataset's lattices need world.source = \"dataset\"",
+                             path=where, key="dataset.lattices")
         return config
     path = dataset_folder(config)
     if not path.is_dir():
         raise SpcoaError(f"the dataset folder {path} does not exist (give it with "
                          f"--set dataset.path=... or SPCOA_DATA)", path=where, key="dataset.path")
+    if config.dataset.lattices and not Path(config.dataset.lattices).is_dir():
+        raise SpcoaError(f"the lattice folder {config.dataset.lattices} does not exist",
+                         path=where, key="dataset.lattices")
     return config
 
 

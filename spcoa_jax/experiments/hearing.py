@@ -37,13 +37,19 @@ class Heard(NamedTuple):
 
 
 def hear(config, key, inp, methods) -> dict[str, Heard]:
-    """Recognize the trial's sentences once, segment them per method (shared by SpCoA and DPM),
-    and recognize the test utterances, read with each method's learned words."""
+    """Recognize the trial's sentences once (or take the dataset's real lattices), segment them
+    per method (shared by SpCoA and DPM), and recognize the test utterances of a trial that is
+    localized, read with each method's learned words (a dataset records no test utterances:
+    the simulated recognizer hears them)."""
     ch = channel(config.speech.noise)
     spoken = [[s for w in ws for s in w] for ws in inp.reference]
-    lattices = recognize(jax.random.fold_in(key, RECOGNIZE), spoken, ch).lattices
-    test = [kana_to_syllables("".join(s.split())) for s in inp.test.test_sentences]
-    test_best = [best_path(l) for l in recognize(jax.random.fold_in(key, HEAR), test, ch).lattices]
+    lattices = (inp.lattices if inp.lattices is not None else
+                recognize(jax.random.fold_in(key, RECOGNIZE), spoken, ch).lattices)
+    test_best = []
+    if inp.localizes:
+        test = [kana_to_syllables("".join(s.split())) for s in inp.test.test_sentences]
+        test_best = [best_path(l)
+                     for l in recognize(jax.random.fold_in(key, HEAR), test, ch).lattices]
     out = {}
     for method in methods:
         start = time.perf_counter()

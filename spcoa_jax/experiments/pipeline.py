@@ -53,7 +53,9 @@ from spcoa_jax.localize.problem import (
     trial_problem,
 )
 from spcoa_jax.localize.run import localize, test_run_config, test_run_start
+from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.rows import row_width, run_rows
+from spcoa_jax.speech.lattice_folder import read_lattice_folder
 from spcoa_jax.speech.segment import METHODS
 from spcoa_jax.speech.syllables import sentence_to_words
 from spcoa_jax.world.scenario import make_test_trial, make_trial
@@ -64,14 +66,23 @@ class TrialInput(NamedTuple):
     """Trial t before learning: its teaching data (``teaching.x`` is replaced by the positions
     ``teaching.positions`` says), the reference words, the teaching stream (``problem``, which
     the smoother reads) and the stream of its localization test run (``test``: a dataset's own
-    stream; in a built-in world a fresh route with fresh noise, one visit to each place)."""
+    stream; in a built-in world a fresh route with fresh noise, one visit to each place). A
+    dataset without a stream has neither (``None``: nothing to localize on); one with real
+    lattices brings them (``lattices``, one per sentence), which then replace the simulated
+    recognizer's."""
 
     teaching: Teaching
     reference: list                  # per sentence, the words as syllable tuples
-    problem: Problem
+    problem: Problem | None
     x_true: np.ndarray               # [N, 2] true teaching positions
     dataset_x: np.ndarray | None     # [N, 2] the dataset's own x_{T_o} (SpCoDataset only)
-    test: Problem
+    test: Problem | None
+    lattices: list | None = None     # the utterances' real lattices (dataset.lattices)
+    grid: OccupancyGrid | None = None  # the map the artifacts draw on (the problem's, if any)
+
+    @property
+    def localizes(self) -> bool:
+        return self.test is not None
 
 
 class Learned(NamedTuple):
@@ -107,20 +118,42 @@ def spec_of(config: Config, model: str) -> ModelSpec:
 
 
 class DatasetSource:
-    """A SpCoDataset folder, loaded once: every trial shares its stream and sentences."""
+    """A SpCoDataset folder (and its real lattices, if any), loaded once: every trial shares its
+    stream, sentences and lattices. A folder without ``stream_data/`` and a map (CC4F, a
+    building given as teaching files) has no problem: its trials learn and are not localized."""
 
-    def __init__(self, folder: Path, tracking: bool = False, units: str = ""):
-        self.data = load_spcodataset(folder, units=units or None)
+    def __init__(self, config: Config):
+        folder, d = dataset_folder(config), config.dataset
+        self.data = load_spcodataset(folder, units=d.units or None)
+        located = self.data.stream is not None and self.data.grid is not None
+        if not located and smooths_teaching(config):
+            raise SpcoaError("the dataset has no stream_data/ and map to smooth teaching "
+                             "positions on; set teaching.positions = \"dataset\"", path=folder,
+                             key="teaching.positions")
         # the test run's setting
-        self.problem = data_problem(folder, tracking=tracking, data=self.data)
+        self.problem = (data_problem(folder, tracking=not config.mcl.global_start, data=self.data)
+                        if located else None)
         self.folder = folder
+        self.lattices = None if not d.lattices else dataset_lattices(
+            Path(d.lattices), d.lattice_format, len(self.data.sentences))
 
     def trial(self) -> TrialInput:
         d = self.data
         x_true = np.asarray(d.x_true if d.x_true is not None else d.x, np.float32)
         reference = [sentence_to_words(s, path=self.folder) for s in d.sentences]
         return TrialInput(dataset_teaching(d), reference, self.problem, x_true,
-                          np.asarray(d.x, np.float32), self.problem)
+                          np.asarray(d.x, np.float32), self.problem, self.lattices, d.grid)
+
+
+def dataset_lattices(folder: Path, fmt: str, utterances: int) -> list:
+    """The lattices of ``folder`` (:func:`~spcoa_jax.speech.lattice_folder.read_lattice_folder`),
+    one per utterance of the dataset, or SpcoaError naming the folder and both counts."""
+    lattices = read_lattice_folder(folder, fmt=fmt).lattices
+    if len(lattices) != utterances:
+        raise SpcoaError(f"{len(lattices)} lattices for the dataset's {utterances} utterances; "
+                         "expected one lattice per utterance, in the dataset's order",
+                         path=folder, key="dataset.lattices")
+    return lattices
 
 
 def world_trial(source: str, key) -> TrialInput:
@@ -130,25 +163,28 @@ def world_trial(source: str, key) -> TrialInput:
     seed = int(jax.random.randint(jax.random.fold_in(key, WORLD), (), 0, 2**31 - 1))
     trial = make_trial(source, seed)
     teaching = world_teaching(trial)
-    return TrialInput(teaching, [sentence_to_words(s) for s in trial.sentences],
-                      trial_problem(trial), teaching.x, None,
-                      trial_problem(make_test_trial(source, seed, 0)))
+    problem = trial_problem(trial)
+    return TrialInput(teaching, [sentence_to_words(s) for s in trial.sentences], problem,
+                      teaching.x, None, trial_problem(make_test_trial(source, seed, 0)),
+                      grid=problem.grid)
 
 
 class TrialSource(NamedTuple):
     """trial: trial index → its TrialInput; positions: for a dataset, the unit its positions
-    were read in and their extent (:func:`~spcoa_jax.world.spcodataset.position_report`)."""
+    were read in and their extent (:func:`~spcoa_jax.world.spcodataset.position_report`);
+    localizes: whether its trials have a stream to localize on."""
 
     trial: Callable[[int], TrialInput]
     positions: dict | None
+    localizes: bool = True
 
 
 def make_source(config: Config) -> TrialSource:
     """The trials of the config's world or dataset."""
     if config.world.source == "dataset":
-        source = DatasetSource(dataset_folder(config), tracking=not config.mcl.global_start,
-                               units=config.dataset.units)
-        return TrialSource(lambda trial: source.trial(), position_report(source.data))
+        source = DatasetSource(config)
+        return TrialSource(lambda trial: source.trial(), position_report(source.data),
+                           source.problem is not None)
     return TrialSource(lambda trial: world_trial(config.world.source, trial_key(config, trial)),
                        None)
 

@@ -25,9 +25,11 @@ POSITIONS = "positions.json"
 """A dataset run's unit of positions and their extent in metres."""
 
 
-def conditions(config: Config) -> list[str]:
-    """Every condition of the config, in result order."""
-    return [f"{m}/{model}" for m in config.speech.methods for model in config.gibbs.models] + [BASELINE]
+def conditions(config: Config, localizes: bool = True) -> list[str]:
+    """Every condition of the config, in result order (plain MCL last, where the trials are
+    localized)."""
+    return ([f"{m}/{model}" for m in config.speech.methods for model in config.gibbs.models]
+            + [BASELINE] * localizes)
 
 
 def append_line(path: Path, record: dict) -> None:
@@ -77,9 +79,11 @@ def mean_std(values) -> dict:
 NAMES = "names"
 """The summary's key of the learned names (condition → concept → kana, romaji, p, of the
 condition's first trial)."""
+NOTES = "notes"
+"""The summary's key of what the run left out and why (a list of sentences)."""
 
 
-def summarize(records: list[dict], order: list[str]) -> dict:
+def summarize(records: list[dict], order: list[str], notes: list[str] = ()) -> dict:
     """condition → metric → {mean, std, n} over the trials' lines, under ``"paired"`` the
     paired comparisons of the conditions (:mod:`~spcoa_jax.experiments.paired`), and under
     ``"names"`` each condition's concepts → name (kana, romaji, p) in its first trial."""
@@ -96,6 +100,8 @@ def summarize(records: list[dict], order: list[str]) -> dict:
     names = {c: r["names"] for c, r in first.items() if r is not None}
     if names:
         out[NAMES] = names
+    if notes:
+        out[NOTES] = list(notes)
     return out
 
 
@@ -104,7 +110,7 @@ def summary_markdown(summary: dict, title: str) -> str:
     rule = "| --- |" + " --- |" * len(METRICS) + "\n"
     rows = []
     for condition, stats in summary.items():
-        if condition in (PAIRED, NAMES):
+        if condition in (PAIRED, NAMES, NOTES):
             continue
         cells = [f"{stats[m]['mean']:.3f} ± {stats[m]['std']:.3f} (n={stats[m]['n']})"
                  if m in stats else "—" for m in METRICS]
@@ -112,7 +118,8 @@ def summary_markdown(summary: dict, title: str) -> str:
     paired = summary.get(PAIRED)
     tail = ("\n## Paired differences over the trials\n\n" + paired_markdown(paired)
             if paired else "")
-    return f"# {title}\n\n" + header + rule + "".join(rows) + tail
+    notes = "".join(f"\n{note}\n" for note in summary.get(NOTES, ()))
+    return f"# {title}\n\n" + header + rule + "".join(rows) + tail + notes
 
 
 # --- progress ----------------------------------------------------------------------------

@@ -122,11 +122,15 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
     results = out / RESULTS
     records = read_results(results) if writer else []
     done = {(r["trial"], r["condition"]) for r in records}
-    order = conditions(config)
+    source = pipeline.make_source(config)
+    order = conditions(config, source.localizes)
     trials = trial_range(config)
     todo = [t for t in trials if any((t, c) not in done for c in order)]
-    bar = _progress(config, done, sys.stderr if progress else open(os.devnull, "w"))
-    source = pipeline.make_source(config)
+    stream = sys.stderr if progress else open(os.devnull, "w")
+    notes = [] if source.localizes else [NO_STREAM]
+    for note in notes:
+        print(f"note: {note}", file=stream)
+    bar = _progress(config, done, stream, source.localizes)
     if writer and source.positions is not None:
         write_atomic(out / POSITIONS, json.dumps(source.positions, indent=1).encode())
     B = config.experiment.batch
@@ -143,7 +147,7 @@ def _run_one(config: Config, out: Path, progress: bool) -> dict:
                     append_line(results, record)
                     done.add((record["trial"], record["condition"]))
                     records.append(record)
-    summary = summarize([r for r in records if r["trial"] in trials], order)
+    summary = summarize([r for r in records if r["trial"] in trials], order, notes)
     if writer:
         title = f"{config.experiment.name}: {len(trials)} trials" + (
             f" from trial {trials.start}" if trials.start else "")
@@ -158,19 +162,27 @@ def trial_range(config: Config) -> range:
     return range(e.first_trial, e.first_trial + e.trials)
 
 
-def _progress(config: Config, done: set, stream) -> Progress:
+NO_STREAM = ("localization skipped: the dataset has no sensor stream (stream_data/ and a map), "
+             "so no condition has loc_error_m or EAR and there is no mcl_baseline")
+
+
+def _progress(config: Config, done: set, stream, localizes: bool = True) -> Progress:
     """The bar's work, three kinds of their own cost: a fit per (trial, method, model), per
     trial the smoother's run (its teaching positions) and the test runs (plain MCL, each model
     with positions; global, concept-aided and compiled anew, they cost several smoother runs:
     the room's 16 took 153 s after 4 smoother runs of 46 s). A trial's lines are written
-    together, so a trial with its baseline line in is done."""
+    together, so a trial with its baseline line in is done (without ``localizes``: its last
+    condition's line)."""
     trials, methods, models = trial_range(config), config.speech.methods, config.gibbs.models
     runs = 1 + len(methods) * sum(pipeline.spec_of(config, m).positions for m in models)
     fits = sum((t, f"{m}/{model}") in done for t in trials for m in methods
                for model in models)
-    localized = sum((t, BASELINE) in done for t in trials)
-    totals = {"fits": len(trials) * len(methods) * len(models), "test runs": len(trials) * runs}
-    finished = {"fits": fits, "test runs": localized * runs}
+    last = conditions(config, localizes)[-1]
+    localized = sum((t, last) in done for t in trials)
+    totals = {"fits": len(trials) * len(methods) * len(models)}
+    finished = {"fits": fits}
+    if localizes:
+        totals["test runs"], finished["test runs"] = len(trials) * runs, localized * runs
     if pipeline.smooths_teaching(config):
         totals["smoothing"], finished["smoothing"] = len(trials), localized
     return Progress(totals, finished, stream=stream)
@@ -236,7 +248,8 @@ class _Learner:
         if self.stop.is_set():
             raise _Stopped
         heard = hearing.hear(config, key, inp, config.speech.methods)
-        learned, runs = {}, [pipeline.Run(t, BASELINE, inp.test, None, None)]
+        learned = {}
+        runs = [pipeline.Run(t, BASELINE, inp.test, None, None)] if inp.localizes else []
         for method in config.speech.methods:
             for model in config.gibbs.models:
                 if self.stop.is_set():
@@ -244,7 +257,7 @@ class _Learner:
                 r = pipeline.learn(config, key, x, inp, heard[method], method, model)
                 learned[method, model] = r
                 self.bar.advance("fits", 1, f"trial {t} {method}/{model}")
-                if pipeline.spec_of(config, model).positions:
+                if inp.localizes and pipeline.spec_of(config, model).positions:
                     seg = heard[method].segmentation
                     runs.append(pipeline.Run(
                         t, f"{method}_{model}", inp.test,
@@ -275,15 +288,15 @@ def record_batch(config: Config, trials: list[TrialLearned], out: Path | None,
             _save_learning(out, config, tl)
     runs = [run for tl in trials for run in tl.runs]
     start = time.perf_counter()
-    err, particles = pipeline.localization_batch(config, runs)
-    share = (time.perf_counter() - start) / len(runs)
     metrics = {}
-    for k, r in enumerate(runs):
-        e = err[k][:r.problem.stream.u.shape[0]]
-        metrics[r.trial, r.name] = {"loc_error_m": float(e.mean()),
-                                    "EAR": float(ear(e))}
-    if out is not None:
-        _save_localization(out, runs, err, particles)
+    if runs:  # a dataset without a stream is not localized
+        err, particles = pipeline.localization_batch(config, runs)
+        share = (time.perf_counter() - start) / len(runs)
+        for k, r in enumerate(runs):
+            e = err[k][:r.problem.stream.u.shape[0]]
+            metrics[r.trial, r.name] = {"loc_error_m": float(e.mean()), "EAR": float(ear(e))}
+        if out is not None:
+            _save_localization(out, runs, err, particles)
     lines = []
     for tl in trials:
         for method in config.speech.methods:
@@ -298,9 +311,13 @@ def record_batch(config: Config, trials: list[TrialLearned], out: Path | None,
                 if r.names is not None:
                     record["names"] = {str(k): v for k, v in r.names.items()}
                 lines.append(record)
-        lines.append({"trial": tl.trial, "condition": BASELINE, **metrics[tl.trial, BASELINE]})
-    bar.advance("test runs", len(runs), f"localized trials {trials[0].trial}-{trials[-1].trial}",
-                seconds=time.perf_counter() - start)
+        if (tl.trial, BASELINE) in metrics:
+            lines.append({"trial": tl.trial, "condition": BASELINE,
+                          **metrics[tl.trial, BASELINE]})
+    if runs:
+        bar.advance("test runs", len(runs),
+                    f"localized trials {trials[0].trial}-{trials[-1].trial}",
+                    seconds=time.perf_counter() - start)
     return lines
 
 
@@ -311,8 +328,8 @@ def _trial_dir(out: Path, t: int) -> Path:
 def _save_learning(out: Path, config: Config, tl: TrialLearned) -> None:
     t, inp, x, heard = tl.trial, tl.input, tl.x, tl.heard
     folder = _trial_dir(out, t)
-    if not (out / "artifacts" / "map.npz").exists():
-        g = inp.problem.grid
+    g = inp.grid
+    if g is not None and not (out / "artifacts" / "map.npz").exists():
         save_npz_atomic(out / "artifacts" / "map.npz",
                         occupancy=np.asarray(g.occupancy, np.float32),
                         resolution=np.asarray(g.resolution, np.float32),
