@@ -26,6 +26,7 @@ from matplotlib.patches import Ellipse
 
 from spcoa_jax.concepts.store import load_theta
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.experiments.online import ONLINE_JSON
 from spcoa_jax.experiments.results import BASELINE
 from spcoa_jax.localize.log_run import LOG_RUN_JSON, LOG_RUN_NPZ
 from spcoa_jax.metrics import EAR_THRESHOLD_M
@@ -586,6 +587,37 @@ def fig_log_run(folder: ResultFolder) -> Figure:
     return fig
 
 
+def fig_online(folder: ResultFolder) -> Figure:
+    """Online learning's run of ``spcoa learn --online --out``, as the authors plot SpCoSLAM's:
+    ARI_C of the selected particle after each teaching event (left, where the data has labels)
+    and the seconds each step took (right; the first compiles)."""
+    path = folder.root / ONLINE_JSON
+    result = _json(path)
+    per_step = result.get("per_step") if isinstance(result, dict) else None
+    _expect(isinstance(per_step, dict) and isinstance(per_step.get("seconds"), list)
+            and len(per_step["seconds"]) > 0, "per_step with a list of seconds", path,
+            "per_step")
+    seconds = np.asarray(per_step["seconds"], float)
+    steps = np.arange(1, seconds.size + 1)
+    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
+    ax_ari, ax_time = fig.subplots(1, 2)
+    if "ARI_C" in per_step:
+        ax_ari.plot(steps, per_step["ARI_C"], color="tab:red", lw=1.2, label="ARI_C")
+        ax_ari.set_ylim(-0.1, 1.02)
+    ax_ari.plot(steps, np.asarray(per_step["concepts"], float) / max(per_step["concepts"]),
+                color="tab:gray", lw=0.8, ls="--",
+                label=f"concepts / {max(per_step['concepts'])}")
+    ax_ari.set_xlabel("teaching event")
+    ax_ari.legend(loc="lower right", fontsize=8)
+    name = Path(str(result.get("data", ""))).name
+    ax_ari.set_title(f"{name}: R = {result.get('particles')}, lag {result.get('lag')}", fontsize=10)
+    ax_time.semilogy(steps, seconds, color="tab:blue", lw=0.8)
+    ax_time.set_xlabel("teaching event")
+    ax_time.set_ylabel("seconds a step")
+    ax_time.set_title(f"{seconds.sum():.1f} s in all", fontsize=10)
+    return fig
+
+
 FIGURES = {
     "fig4_concepts": fig4_concepts,
     "fig5_words": fig5_words,
@@ -599,6 +631,8 @@ NAVIGATION_FIGURES = {"navigation": fig_navigation}
 """The same for a ``spcoa navigate --out`` folder (one that holds ``navigation.npz``)."""
 LOG_FIGURES = {"log_run": fig_log_run}
 """The same for a ``spcoa localize --log --out`` folder (one that holds ``log_run.npz``)."""
+ONLINE_FIGURES = {"online": fig_online}
+"""The same for a ``spcoa learn --online --out`` folder (one that holds ``online.json``)."""
 
 
 def save_png(fig: Figure, path: Path, dpi: int = 150) -> Path:
@@ -622,9 +656,11 @@ def render(root, out=None, figures=None, trial: int = 0, condition: str | None =
     root = Path(root)
     if not root.is_dir():
         raise SpcoaError("expected a result folder written by 'spcoa run --out', "
-                         "'spcoa navigate --out' or 'spcoa localize --log --out'", path=root)
+                         "'spcoa navigate --out', 'spcoa localize --log --out' or "
+                         "'spcoa learn --online --out'", path=root)
     kinds = (NAVIGATION_FIGURES if (root / NAVIGATION_NPZ).is_file() else
-             LOG_FIGURES if (root / LOG_RUN_NPZ).is_file() else FIGURES)
+             LOG_FIGURES if (root / LOG_RUN_NPZ).is_file() else
+             ONLINE_FIGURES if (root / ONLINE_JSON).is_file() else FIGURES)
     for name in figures or ():
         if name not in kinds:
             raise SpcoaError(f"unknown figure {name!r} for this folder, expected one of "

@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from spcoa_jax.atomic import write_atomic
 from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES, ModelSpec
 from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
 from spcoa_jax.concepts.hyper import Hyper
+from spcoa_jax.concepts.online import ONLINE_HYPER, OnlineSettings
 from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.baselines import BASELINES, kmeans_report
@@ -26,6 +28,7 @@ from spcoa_jax.experiments.learning import (
     model_spec,
     top_words,
 )
+from spcoa_jax.experiments.online import ONLINE_JSON, online_seeds, step_seconds
 from spcoa_jax.experiments.results import mean_std
 from spcoa_jax.experiments.teaching import dataset_teaching, world_teaching
 from spcoa_jax.speech.corpus import TRANSCRIPTS
@@ -93,6 +96,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline", choices=BASELINES,
                         help="also report k-means on the positions alone (needs labels)")
     parser.add_argument("--json", action="store_true", help="print one JSON line")
+    parser.add_argument("--online", action="store_true",
+                        help="learn as the robot goes: the teaching events one at a time, in "
+                             "their order, through a particle filter (concepts/online.py)")
+    parser.add_argument("--particles", type=int, default=OnlineSettings().particles,
+                        help="--online: the particles R")
+    parser.add_argument("--lag", type=int, default=OnlineSettings().lag,
+                        help="--online: the last events a step rejuvenates (0: none)")
+    parser.add_argument("--rejuvenate", type=int, default=OnlineSettings().sweeps,
+                        metavar="SWEEPS", help="--online: Gibbs sweeps over that lag a step")
 
 
 def _teaching(args):
@@ -127,6 +139,8 @@ def main(args: argparse.Namespace) -> int:
     teaching_of, report, lattices = _teaching(args)
     if args.words is None:
         args.words = TRANSCRIPTS if lattices is None else "lattice"
+    if args.online:
+        return _online(args, teaching_of, report)
     baseline = (kmeans_report(teaching_of, args.seeds, args.seed_offset)
                 if args.baseline == "kmeans" else None)
     spec = model_spec(args.model, Hyper(), words=args.word_selection, sampler=args.sampler,
@@ -168,5 +182,36 @@ def main(args: argparse.Namespace) -> int:
         result["out"] = str(args.out)
     for warning in result["warnings"]:
         print(f"spcoa learn: warning: {warning}", file=sys.stderr)
+    print(json.dumps(result, ensure_ascii=False))
+    return 0
+
+
+def _online(args, teaching_of, report) -> int:
+    """``--online``: the seeds learned online; the JSON of batch learning's scores, plus
+    ``per_step`` (the first seed's) and the step times."""
+    for flag in ("particles", "lag", "rejuvenate"):
+        if getattr(args, flag) < (1 if flag == "particles" else 0):
+            raise SpcoaError(f"expected --{flag} >= {1 if flag == 'particles' else 0}",
+                             key=flag)
+    settings = OnlineSettings(args.particles, args.lag, args.rejuvenate)
+    scores, first = online_seeds(teaching_of, args.seeds, ONLINE_HYPER, settings,
+                                 seed_offset=args.seed_offset, speech=args.words)
+    result = {"model": "online", "words": args.words, "seeds": args.seeds,
+              "seed_offset": args.seed_offset,
+              "data": args.data or args.positions or f"world:{args.world}", **report,
+              "particles": settings.particles, "lag": settings.lag,
+              "rejuvenate": settings.sweeps, "ess": settings.ess, "word_model": settings.words,
+              **{k: mean_std(scores[k]) for k in ("ARI_C", "ARI_i") if scores[k]},
+              "concepts_used": mean_std(scores["concepts_used"]),
+              "seconds": mean_std(scores["seconds"]),
+              "step_seconds": step_seconds(first["per_step"]),
+              "names": first["names"], "per_step": first["per_step"],
+              "per_seed": {k: scores[k] for k in ("ARI_C", "ARI_i", "concepts_used", "seconds")
+                           if scores[k]}}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(out / ONLINE_JSON, json.dumps(result, ensure_ascii=False).encode())
+        result["out"] = str(out)
     print(json.dumps(result, ensure_ascii=False))
     return 0

@@ -142,6 +142,12 @@ def log_concept_predictive(hyper: Hyper, n_l, n_lk, rows=None, n_lw=None, count=
 
 def log_niw_evidence(c: Counts, hyper: Hyper):
     """Σ_k log p(x_k | h) with (μ_k, Σ_k) integrated out; empty distributions contribute 0."""
+    return jnp.sum(log_niw_evidence_per_k(c, hyper))
+
+
+def log_niw_evidence_per_k(c: Counts, hyper: Hyper):
+    """[K] log p(x_k | h) of each position distribution's data (only ``c``'s n_k, sx_k, sxx_k
+    and centre are read): the online learner's predictive is the difference of two."""
     D = c.sx_k.shape[-1]
     _, kappa_n, V_n, nu_n = niw_posterior(c, hyper)
     V0 = jnp.asarray(hyper.V0, jnp.float32)
@@ -151,7 +157,7 @@ def log_niw_evidence(c: Counts, hyper: Hyper):
              + 0.5 * hyper.nu0 * jnp.linalg.slogdet(V0)[1]
              - 0.5 * nu_n * jnp.linalg.slogdet(V_n)[1]
              + jnp.sum(gammaln(0.5 * (nu_n[:, None] - j)) - gammaln(0.5 * (hyper.nu0 - j)), -1))
-    return jnp.sum(per_k)
+    return per_k
 
 
 def concept_terms(n_l, n_lk, n_lv, hyper: Hyper, word_mask=None) -> dict:

@@ -168,7 +168,12 @@ def names_of(theta, C, O, vocab, L: int) -> dict[int, dict]:
     """Per concept that holds a datum with words, its name: the word of highest p(w | C = l, Θ)
     (under the switch models, of the concept words' W_l; never a syllable feature), as kana and
     romaji, with that probability (:func:`~spcoa_jax.speech.reading.name_of`)."""
-    log_W = np.asarray(theta.log_W)
+    return names_from(theta.log_W, C, O, vocab, L)
+
+
+def names_from(log_W, C, O, vocab, L: int) -> dict[int, dict]:
+    """:func:`names_of` from the concepts' word distributions log_W [L, V] themselves."""
+    log_W = np.asarray(log_W)
     return {int(l): name_of(log_W[l], vocab) for l in _concepts_heard(C, O, L)}
 
 

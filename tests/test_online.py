@@ -1,0 +1,251 @@
+"""The online learner against exact answers: its joint against the batch sampler's collapsed
+joint, its conditional against the ratio of joints, the particles after the last event against
+the enumerated posterior, and one particle without rejuvenation as sequential draws from the
+exact conditional (resampling itself: test_resampling.py)."""
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.special import gammaln
+
+from spcoa_jax.concepts import online
+from spcoa_jax.concepts.hyper import Hyper, log_joint_collapsed
+from spcoa_jax.concepts.switch import log_switch_evidence
+from spcoa_jax.errors import SpcoaError
+
+from enumeration import canonical
+
+TINY = Hyper(L=2, K=2, alpha=1.0, gamma=1.0, beta0=0.7, m0=(0.0, 0.0), kappa0=1.0,
+             V0=((0.5, 0.0), (0.0, 0.5)), nu0=3.0, beta_bg=0.6, lambda_a=1.5, lambda_b=1.0, G=2,
+             eta=1.0)
+FIXED = (None, None, None)   # no hyper-priors: TINY's values
+X = np.array([[0.0, 0.1], [0.2, -0.1], [1.2, 1.0], [0.9, 1.3]], np.float32)
+O = np.array([[1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 1.0, 1.0]], np.float32)
+
+
+def _stats(ev, V, hyper, C, i, g, s):
+    """The counts of events with indices C, i, g and switches s [N, T] (C = −1: unheard)."""
+    p = online.empty_particles(jax.random.key(0), 1, ev, V, hyper, FIXED)
+    st = jax.tree.map(lambda a: a[0], p.stats)
+    for t in range(len(C)):
+        st = online._add(st, ev.x[t], ev.tokens[t], ev.mask[t], C[t], i[t], g[t],
+                         jnp.asarray(s[t], jnp.float32), 1.0)
+    return st
+
+
+def _random_state(rng, ev, hyper, N):
+    T = ev.tokens.shape[1]
+    return (rng.integers(0, hyper.L, N), rng.integers(0, hyper.K, N),
+            rng.integers(0, hyper.G, N), rng.integers(0, 2, (N, T)) * np.asarray(ev.mask[:N]))
+
+
+def test_joint_is_the_batch_template_models_joint():
+    """For any indices and switches, the online joint of the ordered tokens plus the log
+    binomial coefficients of the (utterance, word) splits is the batch sampler's collapsed
+    joint (log_joint_collapsed on the concept tokens + log_switch_evidence), up to one
+    constant."""
+    ev, V = online.events(X, O), O.shape[1]
+    rng = np.random.default_rng(0)
+    gaps = []
+    for _ in range(12):
+        C, i, g, s = _random_state(rng, ev, TINY, len(X))
+        concept = np.zeros_like(O)
+        for t in range(len(X)):
+            np.add.at(concept[t], np.asarray(ev.tokens[t]), s[t])
+        mine = float(online.log_joint(_stats(ev, V, TINY, C, i, g, s), TINY, V, ev.centre))
+        splits = np.sum(gammaln(O + 1) - gammaln(concept + 1) - gammaln(O - concept + 1))
+        batch = float(log_joint_collapsed(jnp.asarray(X), jnp.asarray(concept), jnp.asarray(C),
+                                          jnp.asarray(i), TINY)
+                      + log_switch_evidence(jnp.asarray(O), jnp.asarray(concept), TINY, None,
+                                            jnp.asarray(g), TINY.G))
+        gaps.append(batch - mine - splits)
+    assert np.ptp(gaps) < 1e-3
+
+
+def test_conditional_is_the_ratio_of_joints():
+    """log_conditional's joint over (C, g, pattern) plus its spot term is, for every value of
+    event t's indices, the joint with t at that value minus the joint without t (one constant
+    over the values)."""
+    ev, V = online.events(X, O), O.shape[1]
+    rng = np.random.default_rng(1)
+    C, i, g, s = _random_state(rng, ev, TINY, 3)
+    C, i, g = (np.append(a, online.UNSEEN) for a in (C, i, g))
+    s = np.vstack([s, np.zeros((1, s.shape[1]))])
+    rest = _stats(ev, V, TINY, C, i, g, s)
+    pats = online.word_patterns(ev.tokens.shape[1], "templates")
+    joint, spots = online.log_conditional(rest, ev, 3, TINY, V, pats)
+    base = float(online.log_joint(rest, TINY, V, ev.centre))
+    gaps = []
+    for l, k, gg, p in itertools.product(range(TINY.L), range(TINY.K), range(TINY.G),
+                                         range(pats.shape[0])):
+        if not np.isfinite(joint[l, gg, p]):
+            assert np.any(np.asarray(pats[p]) * (1 - np.asarray(ev.mask[3])))
+            continue
+        full = online._add(rest, ev.x[3], ev.tokens[3], ev.mask[3], l, k, gg, pats[p], 1.0)
+        gaps.append(float(online.log_joint(full, TINY, V, ev.centre)) - base
+                    - float(joint[l, gg, p] + spots[k, l]))
+    assert len(gaps) == TINY.L * TINY.K * TINY.G * 4 and np.ptp(gaps) < 1e-3
+
+
+# the enumerable problems: 3 events of one token each
+X3 = X[:3]
+O3 = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.float32)
+
+
+def _posterior(hyper, words, beta0_grid=None):
+    """{(C, i, g canonical, switches[, β0]): p} over every state of the 3 events (and every β0
+    of ``beta0_grid``, uniform a priori)."""
+    ev, V = online.events(X3, O3), O3.shape[1]
+    switch_values = [(1.0,)] if words == "all" else [(0.0,), (1.0,)]
+    exact = {}
+    for C, i, g, s, b in itertools.product(
+            itertools.product(range(hyper.L), repeat=3), itertools.product(range(hyper.K), repeat=3),
+            itertools.product(range(hyper.G), repeat=3),
+            itertools.product(switch_values, repeat=3), beta0_grid or (None,)):
+        h = hyper if b is None else hyper._replace(beta0=b)
+        lj = float(online.log_joint(_stats(ev, V, hyper, C, i, g, s), h, V, ev.centre))
+        key = _key(C, i, g, s) + (() if b is None else (b,))
+        exact[key] = np.logaddexp(exact.get(key, -np.inf), lj)
+    total = np.logaddexp.reduce(list(exact.values()))
+    return {k: float(np.exp(v - total)) for k, v in exact.items()}
+
+
+def _key(C, i, g, s):
+    return (canonical(C), canonical(i), canonical(g), tuple(float(v[0]) for v in s))
+
+
+def _chisquare(observed: dict, exact: dict, n: int) -> float:
+    keys = sorted(exact, key=exact.get, reverse=True)
+    expected = np.array([exact[k] for k in keys], np.float64)
+    expected *= n / expected.sum()
+    counts = np.array([observed.get(k, 0) for k in keys], float)
+    assert counts.sum() == n
+    big = expected >= 5  # chi-square needs expected counts >= 5: pool the rest into one bin
+    assert big.sum() >= 4
+    if not big.all():
+        counts = np.append(counts[big], counts[~big].sum())
+        expected = np.append(expected[big], expected[~big].sum())
+    return stats.chisquare(counts, expected).pvalue
+
+
+BETA0_GRID = (0.2, 2.0)
+
+
+@pytest.mark.parametrize("words,hyper,grid", [
+    ("templates", TINY._replace(K=1), None),   # concepts, templates and switches
+    ("all", TINY._replace(G=1), None),         # concepts and positions, the paper's words
+    ("all", TINY._replace(G=1, K=1), BETA0_GRID),  # concepts and β0 on its hyper-prior
+])
+def test_particles_match_the_enumerated_posterior(words, hyper, grid):
+    """With the lag covering every event and many sweeps, the particles after the last event
+    are draws from the exact posterior (chi-square), β0 among them where it has a grid; the
+    posterior of other word priors is rejected, so the test has power."""
+    R = 3000
+    settings = online.OnlineSettings(particles=R, lag=3, sweeps=12, ess=1.01, words=words,
+                                     grids=(grid, None, None))
+    r = online.learn_online(jax.random.key(3), X3, O3, hyper, settings)
+    p = r.particles
+    assert np.allclose(np.asarray(p.log_w), -np.log(R))      # resampled at every step
+    observed = {}
+    for C, i, g, s, h in zip(*(np.asarray(a) for a in (p.C, p.i, p.g, p.s, p.h))):
+        key = _key(C, i, g, s) + (() if grid is None else (min(grid, key=lambda b: abs(b - h[0])),))
+        observed[key] = observed.get(key, 0) + 1
+    exact = _posterior(hyper, words, grid)
+    assert set(observed) <= set(exact)
+    assert _chisquare(observed, exact, R) > 1e-3
+    if grid is None:
+        other = _posterior(hyper._replace(beta0=3.0, beta_bg=3.0,
+                                          V0=((2.0, 0.0), (0.0, 2.0))), words)
+    else:   # the exact posterior with the two values of β0 swapped
+        other = {k[:-1] + (grid[1 - grid.index(k[-1])],): v for k, v in exact.items()}
+    assert _chisquare(observed, other, R) < 1e-6
+
+
+def test_one_particle_without_rejuvenation_draws_each_event_once():
+    """R = 1, lag 0: a step never changes an earlier event, compiles once for every t, and the
+    new event's indices are draws from the exact conditional (chi-square over keys)."""
+    ev, V = online.events(X, O), O.shape[1]
+    settings = online.OnlineSettings(particles=1, lag=0, sweeps=0, grids=FIXED)
+    p = online.empty_particles(jax.random.key(0), 1, ev, V, TINY, FIXED)
+    before, compiled = None, online.online_step._cache_size()
+    for t in range(len(X)):
+        p, _ = online.online_step(jax.random.key(t), p, ev, t, hyper=TINY, settings=settings, V=V)
+        if before is not None:
+            assert np.array_equal(np.asarray(p.C[0, :t]), before)
+        before = np.asarray(p.C[0, :t + 1])
+    assert online.online_step._cache_size() == compiled + 1   # one program for every t
+    # event 3's draws from the particle's state after 3 events, over 4000 keys
+    start = jax.tree.map(lambda a: a, p)
+    start = start._replace(C=start.C.at[0, 3].set(online.UNSEEN))
+    rest = online._add(jax.tree.map(lambda a: a[0], p.stats), ev.x[3], ev.tokens[3],
+                       ev.mask[3], p.C[0, 3], p.i[0, 3], p.g[0, 3], p.s[0, 3], -1.0)
+    start = start._replace(stats=jax.tree.map(lambda a: a[None], rest))
+    keys = jax.random.split(jax.random.key(9), 4000)
+    draws = jax.vmap(lambda k: online.online_step(k, start, ev, 3, hyper=TINY,
+                                                  settings=settings, V=V)[0])(keys)
+    pats = online.word_patterns(ev.tokens.shape[1], "templates")
+    joint, spots = online.log_conditional(rest, ev, 3, TINY, V, pats)
+    full = np.asarray(joint)[:, None] + np.asarray(spots).T[:, :, None, None]   # [L, K, G, P]
+    prob = np.exp(full - np.logaddexp.reduce(full[np.isfinite(full)]))
+    pat_index = {tuple(np.asarray(q)): j for j, q in enumerate(pats)}
+    observed = {}
+    for l, k, g, s in zip(*(np.asarray(a)[:, 0, 3] for a in (draws.C, draws.i, draws.g,
+                                                              draws.s))):
+        key = (int(l), int(k), int(g), pat_index[tuple(s * np.asarray(ev.mask[3]))])
+        observed[key] = observed.get(key, 0) + 1
+    exact = {idx: float(v) for idx, v in np.ndenumerate(prob) if v > 0}
+    assert _chisquare(observed, exact, len(keys)) > 1e-3
+
+
+def test_bad_words_are_refused():
+    with pytest.raises(SpcoaError, match="whole word counts"):
+        online.events(X, O * 0.5)
+    with pytest.raises(SpcoaError, match="at most 10"):
+        online.events(X[:1], np.full((1, 3), 4.0))
+    with pytest.raises(SpcoaError, match="expected one of templates, all"):
+        online.word_patterns(2, "switch")
+
+
+SENTENCES = ["ここ わ だいどころ", "だいどころ です", "ここ わ げんかん", "げんかん です",
+             "だいどころ だ よ", "げんかん だ よ", "ここ が だいどころ", "ここ が げんかん"]
+
+
+def test_learn_online_command_recovers_two_places_and_plots(tmp_path, capsys):
+    """``spcoa learn --online`` on explicit files of two rooms apart, taught alternately: the
+    two concepts are found (ARI_C 1), the JSON has one entry a step and the names, ``spcoa plot``
+    draws the run; words that are not known when heard, and a bad R, are refused."""
+    import json
+
+    from spcoa_jax.cli import main
+
+    labels = [0, 0, 1, 1, 0, 1, 0, 1] * 2
+    rng = np.random.default_rng(0)
+    x = np.array([[0.0, 0.0], [6.0, 5.0]])[labels] + rng.normal(0, 0.2, (16, 2))
+    (tmp_path / "p.txt").write_text("".join(f"{a:.3f} {b:.3f}\n" for a, b in x))
+    (tmp_path / "s.txt").write_text("\n".join(SENTENCES * 2) + "\n", encoding="utf-8")
+    (tmp_path / "l.txt").write_text(",".join(map(str, labels)) + "\n")
+    (tmp_path / "n.txt").write_text("daidokoro\ngeNkaN\n")
+    files = ["--positions", str(tmp_path / "p.txt"), "--sentences", str(tmp_path / "s.txt"),
+             "--labels", str(tmp_path / "l.txt"), "--names", str(tmp_path / "n.txt")]
+    out = tmp_path / "online"
+    code = main(["learn", *files, "--online", "--seeds", "2", "--particles", "8", "--lag", "3",
+                 "--rejuvenate", "2", "--out", str(out), "--json"])
+    printed = capsys.readouterr().out.strip().splitlines()[-1]
+    assert code == 0
+    result = json.loads(printed)
+    assert result["model"] == "online" and result["per_seed"]["ARI_C"] == [1.0, 1.0]
+    steps = result["per_step"]
+    assert len(steps["seconds"]) == len(steps["concepts"]) == len(steps["ARI_C"]) == 16
+    assert steps["concepts"][-1] == 2 and steps["ARI_C"][-1] == 1.0
+    assert sorted(n["romaji"] for n in result["names"].values()) == ["daidokoro", "geNkaN"]
+    assert json.loads((out / "online.json").read_text())["per_step"] == steps
+    assert main(["plot", str(out)]) == 0 and (out / "figures" / "online.png").is_file()
+    capsys.readouterr()
+    assert main(["learn", *files, "--online", "--words", "bos"]) == 2
+    assert "not online" in capsys.readouterr().err
+    assert main(["learn", *files, "--online", "--particles", "0"]) == 2
+    assert "--particles >= 1" in capsys.readouterr().err
