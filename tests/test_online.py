@@ -77,7 +77,10 @@ def test_conditional_is_the_ratio_of_joints():
     s = np.vstack([s, np.zeros((1, s.shape[1]))])
     rest = _stats(ev, V, TINY, C, i, g, s)
     pats = online.word_patterns(ev.tokens.shape[1], "templates")
-    joint, spots = online.log_conditional(rest, ev, 3, TINY, V, pats)
+    cond = online.log_conditional(rest, ev, 3, TINY, V, pats)
+    joint, spots = cond.joint, cond.spots
+    assert float(cond.log_predictive) == pytest.approx(
+        float(jax.nn.logsumexp(joint[jnp.isfinite(joint)])), abs=1e-4)
     base = float(online.log_joint(rest, TINY, V, ev.centre))
     gaps = []
     for l, k, gg, p in itertools.product(range(TINY.L), range(TINY.K), range(TINY.G),
@@ -98,18 +101,26 @@ O3 = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.float32)
 
 def _posterior(hyper, words, beta0_grid=None):
     """{(C, i, g canonical, switches[, β0]): p} over every state of the 3 events (and every β0
-    of ``beta0_grid``, uniform a priori)."""
+    of ``beta0_grid``, uniform a priori), the joints of all states in one vmapped call."""
     ev, V = online.events(X3, O3), O3.shape[1]
     switch_values = [(1.0,)] if words == "all" else [(0.0,), (1.0,)]
+    states = list(itertools.product(
+        itertools.product(range(hyper.L), repeat=3), itertools.product(range(hyper.K), repeat=3),
+        itertools.product(range(hyper.G), repeat=3), itertools.product(switch_values, repeat=3),
+        beta0_grid or (hyper.beta0,)))
+    C, i, g, s, b = (jnp.asarray(np.array([st[j] for st in states])) for j in range(5))
+
+    @jax.jit
+    @jax.vmap
+    def joint(C, i, g, s, b):
+        st = _stats(ev, V, hyper, C, i, g, s)
+        return online.log_joint(st, hyper._replace(beta0=b), V, ev.centre)
+
+    lj = np.asarray(joint(C, i, g, s.astype(jnp.float32), b.astype(jnp.float32)), np.float64)
     exact = {}
-    for C, i, g, s, b in itertools.product(
-            itertools.product(range(hyper.L), repeat=3), itertools.product(range(hyper.K), repeat=3),
-            itertools.product(range(hyper.G), repeat=3),
-            itertools.product(switch_values, repeat=3), beta0_grid or (None,)):
-        h = hyper if b is None else hyper._replace(beta0=b)
-        lj = float(online.log_joint(_stats(ev, V, hyper, C, i, g, s), h, V, ev.centre))
-        key = _key(C, i, g, s) + (() if b is None else (b,))
-        exact[key] = np.logaddexp(exact.get(key, -np.inf), lj)
+    for state, v in zip(states, lj):
+        key = _key(*state[:4]) + (() if beta0_grid is None else (state[4],))
+        exact[key] = np.logaddexp(exact.get(key, -np.inf), v)
     total = np.logaddexp.reduce(list(exact.values()))
     return {k: float(np.exp(v - total)) for k, v in exact.items()}
 
@@ -188,7 +199,8 @@ def test_one_particle_without_rejuvenation_draws_each_event_once():
     draws = jax.vmap(lambda k: online.online_step(k, start, ev, 3, hyper=TINY,
                                                   settings=settings, V=V)[0])(keys)
     pats = online.word_patterns(ev.tokens.shape[1], "templates")
-    joint, spots = online.log_conditional(rest, ev, 3, TINY, V, pats)
+    cond = online.log_conditional(rest, ev, 3, TINY, V, pats)
+    joint, spots = cond.joint, cond.spots
     full = np.asarray(joint)[:, None] + np.asarray(spots).T[:, :, None, None]   # [L, K, G, P]
     prob = np.exp(full - np.logaddexp.reduce(full[np.isfinite(full)]))
     pat_index = {tuple(np.asarray(q)): j for j, q in enumerate(pats)}
@@ -232,7 +244,7 @@ def test_learn_online_command_recovers_two_places_and_plots(tmp_path, capsys):
     files = ["--positions", str(tmp_path / "p.txt"), "--sentences", str(tmp_path / "s.txt"),
              "--labels", str(tmp_path / "l.txt"), "--names", str(tmp_path / "n.txt")]
     out = tmp_path / "online"
-    code = main(["learn", *files, "--online", "--seeds", "2", "--particles", "8", "--lag", "3",
+    code = main(["learn", *files, "--online", "--seeds", "2", "--particles", "30", "--lag", "3",
                  "--rejuvenate", "2", "--out", str(out), "--json"])
     printed = capsys.readouterr().out.strip().splitlines()[-1]
     assert code == 0

@@ -1,11 +1,11 @@
 """Online SpCoA: spatial concepts learned one teaching event at a time, by a particle filter
 over the indices (as the authors' later SpCoSLAM learns; this is its concept part).
 
-The model is the engine's template word model (:mod:`~spcoa_jax.concepts.switch`), β0, V0 and
-β_bg on batch learning's hyper-priors (each particle holds its values, redrawn from their
-conditional after every step; :data:`GRIDS`): event t has a concept C_t, a position distribution i_t, a sentence
-template g_t, and each word token a switch s_tn (concept word from W_{C_t}, or background word
-from the template's ψ_{g_t}); Θ = {W, ψ, ρ, λ, μ, Σ, φ, π} is integrated out. After event t the
+The model is batch learning's: the template word model (:mod:`~spcoa_jax.concepts.switch`)
+with β0, V0 and β_bg on the same hyper-priors (:data:`GRIDS`; each particle holds its values).
+Event t has a concept C_t, a position distribution i_t, a sentence template g_t, and each word
+token a switch s_tn (a concept word from W_{C_t}, or a background word from the template's
+ψ_{g_t}); Θ = {W, ψ, ρ, λ, μ, Σ, φ, π} is integrated out. After event t the
 posterior over the indices of events 1..t is held by R weighted particles, each with its indices
 and the counts they imply. Event t + 1 comes in and each particle
 
@@ -199,10 +199,31 @@ def _urn(table, total, tokens, part, mask, prior: float, V: int):
     return jnp.einsum("pt,ptm->pm", taken, num - den)
 
 
-def log_conditional(s: Stats, ev: Events, t, hyper: Hyper, V: int, pats):
-    """(joint [L, G, P], spots [K, L]): log p(C = l, g, s = pattern p, x_t, O_t | the other
-    events' indices), i_t summed out, and log p(i_t = k | C_t = l, x_t, ·), each up to a
-    constant shared by every particle. The joint's logsumexp is the event's predictive."""
+class Conditional(NamedTuple):
+    """An event's conditional given the other events' indices, factored: given the switch
+    pattern p the concept and the template are independent, so (C, g, p) needs no [L, G, P]
+    table. Each term is up to a constant shared by every particle."""
+
+    concept: jax.Array   # [P, L] log p(C = l, its words under p, x | ·), i_t summed out
+    template: jax.Array  # [P, G] log p(g, its words under p | ·)
+    pattern: jax.Array   # [P] log p(p, x, O | ·), C and g summed out (−inf: not a pattern)
+    spots: jax.Array     # [K, L] log p(i = k | C = l, x, ·)
+
+    @property
+    def joint(self):
+        """[L, G, P] log p(C = l, g, p, x, O | ·): the dense table (for checks)."""
+        lse = jax.nn.logsumexp
+        switch = self.pattern - lse(self.concept, axis=1) - lse(self.template, axis=1)
+        return self.concept.T[:, None, :] + self.template.T[None, :, :] + switch
+
+    @property
+    def log_predictive(self):
+        """log p(x, O | ·): the event's predictive, its particle's weight."""
+        return jax.nn.logsumexp(self.pattern)
+
+
+def log_conditional(s: Stats, ev: Events, t, hyper: Hyper, V: int, pats) -> Conditional:
+    """Event t's :class:`Conditional` given the counts ``s`` of the other events."""
     x, tokens, mask = ev.x[t], ev.tokens[t], ev.mask[t]
     c = _niw(s, ev.centre)
     with_x = c._replace(n_k=c.n_k + 1.0, sx_k=c.sx_k + x, sxx_k=c.sxx_k + jnp.outer(x, x))
@@ -210,9 +231,6 @@ def log_conditional(s: Stats, ev: Events, t, hyper: Hyper, V: int, pats):
     spots = jnp.log(s.n_kl + hyper.alpha / hyper.K) + position[:, None]            # [K, L]
     concept = (jnp.log(s.n_l + hyper.gamma / hyper.L) - jnp.log(s.n_l + hyper.alpha)
                + jax.nn.logsumexp(spots, axis=0))                                  # [L]
-    # a pattern with a switch on a padded token repeats one without (one pattern: the paper's
-    # model, every real token a concept word)
-    valid = jnp.all(pats * (1.0 - mask) == 0.0, axis=1) | (pats.shape[0] == 1)
     words_c = _urn(s.n_vl, s.n_lw, tokens, pats, mask, hyper.beta0, V)             # [P, L]
     words_b = _urn(s.m_vg, s.m_g, tokens, 1.0 - pats, mask, hyper.beta_bg, V)      # [P, G]
     both = jnp.stack([pats, 1.0 - pats]) * mask                                    # [2, P, T]
@@ -222,23 +240,28 @@ def log_conditional(s: Stats, ev: Events, t, hyper: Hyper, V: int, pats):
     switch = (jnp.sum(both * jnp.log(prior_ab[:, None, None] + s.S[:, None, None] + seen),
                       axis=(0, 2))
               - jnp.sum(mask * jnp.log(prior_ab.sum() + s.S.sum() + total)))        # [P]
-    template = jnp.log(s.u_g + hyper.eta / hyper.G)                                # [G]
-    joint = (concept[:, None, None] + template[None, :, None]
-             + (words_c.T[:, None, :] + words_b.T[None, :, :] + switch[None, None, :]))
-    return jnp.where(valid[None, None, :], joint, -jnp.inf), spots - jax.nn.logsumexp(
-        spots, axis=0)
+    by_concept = concept[None, :] + words_c
+    by_template = jnp.log(s.u_g + hyper.eta / hyper.G)[None, :] + words_b
+    # a pattern with a switch on a padded token repeats one without (one pattern: the paper's
+    # model, every real token a concept word)
+    valid = jnp.all(pats * (1.0 - mask) == 0.0, axis=1) | (pats.shape[0] == 1)
+    pattern = (switch + jax.nn.logsumexp(by_concept, axis=1)
+               + jax.nn.logsumexp(by_template, axis=1))
+    return Conditional(by_concept, by_template, jnp.where(valid, pattern, -jnp.inf),
+                       spots - jax.nn.logsumexp(spots, axis=0))
 
 
 def _draw(key, s: Stats, ev: Events, t, hyper: Hyper, V: int, pats):
-    """(l, k, g, switches, log predictive) of event t drawn from its conditional."""
-    joint, spots = log_conditional(s, ev, t, hyper, V, pats)
-    L, G, P = joint.shape
-    K = spots.shape[0]
-    noise = gumbels(key, (L * G * P + K,))
-    j = jnp.argmax(joint.reshape(-1) + noise[:-K]).astype(jnp.int32)
-    l, g, p = j // (G * P), (j // P) % G, j % P
-    k = jnp.argmax(spots[:, l] + noise[-K:]).astype(jnp.int32)
-    return l, k, g, pats[p], jax.nn.logsumexp(joint)
+    """(l, k, g, switches, log predictive) of event t drawn from its conditional: the pattern,
+    then the concept and the template given it, then the spot given the concept."""
+    cond = log_conditional(s, ev, t, hyper, V, pats)
+    (P, L), G, K = cond.concept.shape, cond.template.shape[1], cond.spots.shape[0]
+    noise = gumbels(key, (P + L + G + K,))
+    p = jnp.argmax(cond.pattern + noise[:P])
+    l = jnp.argmax(cond.concept[p] + noise[P:P + L]).astype(jnp.int32)
+    g = jnp.argmax(cond.template[p] + noise[P + L:P + L + G]).astype(jnp.int32)
+    k = jnp.argmax(cond.spots[:, l] + noise[P + L + G:]).astype(jnp.int32)
+    return l, k, g, pats[p], cond.log_predictive
 
 
 def _set(C, i, g, sw, t, l, k, gg, switch):
