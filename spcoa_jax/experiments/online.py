@@ -61,7 +61,12 @@ def _per_step(r, teaching: Teaching, L: int) -> dict:
     out = {"seconds": [float(s) for s in r.seconds],
            "concepts": [int(concepts_used(C, L)) for C in r.C_steps]}
     if teaching.labels is not None:
-        out["ARI_C"] = [ari_against(C, teaching.labels[:len(C)], L) for C in r.C_steps]
+        # unheard events padded with C = −1 (a zero one-hot row: they count nowhere), so that
+        # every step's ARI has one shape and one compilation
+        padded = np.full((len(r.C_steps), len(teaching.labels)), -1)
+        for t, C in enumerate(r.C_steps):
+            padded[t, :len(C)] = C
+        out["ARI_C"] = [ari_against(C, teaching.labels, L) for C in padded]
     return out
 
 
