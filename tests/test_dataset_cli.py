@@ -179,6 +179,25 @@ iterations = 3
 """
 
 
+PLACES = [0] * 4 + [1] * 4 + [0] + [2] * 2 + [3] * 5 + [4] * 3 + [3] * 2 + [4] * 2 + [5] * 5 + [6] * 2
+"""The place each of the 30 albert-B transcripts names (the 9th names place 0 again)."""
+
+
+def _albert_building(tmp_path, step30_path):
+    """A SpCoDataset folder of the 30 albert-B transcripts at made-up positions: seven places
+    4 m apart on a grid, each utterance 0.1 m further along (no stream)."""
+    data = tmp_path / "building"
+    data.mkdir()
+    (data / "Data_position_Xt.csv").write_text("".join(
+        f"{4.0 * (k % 3)},{4.0 * (k // 3) + 0.1 * j}\n" for j, k in enumerate(PLACES)))
+    (data / "Data_words_jp.csv").write_bytes((step30_path / "reference.txt").read_bytes())
+    (data / "Correct_categorize_Ct.csv").write_text("".join(f"{k}\n" for k in PLACES))
+    (data / "Correct_place_names_list_jp.csv").write_text(
+        "kyouyuuseki\nkyuukeijo\nroboqtookiba\nikidomari\nmiitiNgusupeisu\n"
+        "kyouiNkeNkyuushitsu\npuriNtaabeya\n")
+    return data
+
+
 def test_run_learns_from_a_datasets_real_lattices(tmp_path, capsys, step30_path):
     """``dataset.lattices`` in ``spcoa run``: a building given as SpCoDataset teaching files (the
     30 albert-B transcripts, labelled by the place they name, at positions made up here; no
@@ -186,17 +205,7 @@ def test_run_learns_from_a_datasets_real_lattices(tmp_path, capsys, step30_path)
     localization is skipped and the summary says so; the names come out; a folder of another
     length is refused."""
     lattices = step30_path / "fst_gmm"
-    data = tmp_path / "building"
-    data.mkdir()
-    place = [0] * 4 + [1] * 4 + [0] + [2] * 2 + [3] * 5 + [4] * 3 + [3] * 2 + [4] * 2 + [5] * 5 \
-        + [6] * 2
-    (data / "Data_position_Xt.csv").write_text("".join(
-        f"{4.0 * (k % 3)},{4.0 * (k // 3) + 0.1 * j}\n" for j, k in enumerate(place)))
-    (data / "Data_words_jp.csv").write_bytes((step30_path / "reference.txt").read_bytes())
-    (data / "Correct_categorize_Ct.csv").write_text("".join(f"{k}\n" for k in place))
-    (data / "Correct_place_names_list_jp.csv").write_text(
-        "kyouyuuseki\nkyuukeijo\nroboqtookiba\nikidomari\nmiitiNgusupeisu\n"
-        "kyouiNkeNkyuushitsu\npuriNtaabeya\n")
+    data = _albert_building(tmp_path, step30_path)
     config = tmp_path / "run.toml"
     config.write_text(RUN_LATTICES.format(out=tmp_path / "out", data=data, lattices=lattices))
     code, printed = _run(capsys, "run", str(config), "--quiet", "--json")
@@ -229,3 +238,27 @@ def test_run_learns_from_a_datasets_real_lattices(tmp_path, capsys, step30_path)
                      "--quiet")
     assert code == 2 and "30 lattices for the dataset's 29 utterances" in err
     assert "fst_gmm" in err
+
+
+def test_run_learns_online_from_a_datasets_real_lattices(tmp_path, capsys, step30_path):
+    """``learning.online = true`` in ``spcoa run``: the building's real lattices segmented one
+    utterance at a time and its concepts learned through the particle filter; the resolved
+    config records the settings, and the names come out. Online lattice words are far below
+    batch learning here (ARI_C 0.49 at 30 particles); the bar catches the collapse that
+    syllable features online bring (2 concepts for 7 places, ARI_C 0.22: docs/log.md)."""
+    data = _albert_building(tmp_path, step30_path)
+    config = tmp_path / "run.toml"
+    config.write_text(RUN_LATTICES.format(out=tmp_path / "out", data=data,
+                                          lattices=step30_path / "fst_gmm")
+                      + "[learning]\nonline = true\nparticles = 30\n")
+    code, printed = _run(capsys, "run", str(config), "--set", 'speech.methods=["lattice"]',
+                         "--quiet", "--json")
+    assert code == 0, printed
+    line, = [json.loads(s) for s in (tmp_path / "out" / "results.jsonl").read_text().splitlines()]
+    assert line["condition"] == "lattice/spcoa" and line["ARI_C"] >= 0.4, line
+    assert 0.6 <= line["PAR_sentence"] <= 0.9  # batch segmentation: 0.77 (test_online_segment)
+    resolved = json.loads((tmp_path / "out" / "config.json").read_text())
+    assert resolved["learning"] == {"online": True, "particles": 30, "lag": 10, "sweeps": 2,
+                                    "segment_sweeps": 10, "syllable_features": False}
+    assert all(isinstance(n["romaji"], str)
+               for n in printed["summary"]["names"]["lattice/spcoa"].values())

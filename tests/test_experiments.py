@@ -87,6 +87,9 @@ BAD = [
     ("[world]\nsource = \"dataset\"\n[dataset]\npath = \"/\"\nlattices = \"/nonexistent/lat\"\n",
      "dataset.lattices", "does not exist"),
     ("[dataset]\nlattice_format = \"htk\"\n", "dataset.lattice_format", "expected one of"),
+    ("[learning]\nparticles = 0\n", "learning.particles", "expected a value > 0"),
+    ("[learning]\nlag = -1\n", "learning.lag", "expected a value >= 0"),
+    ("[learning]\nonline = 1\n", "learning.online", "expected"),
 ]
 
 

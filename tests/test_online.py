@@ -32,7 +32,7 @@ def _stats(ev, V, hyper, C, i, g, s):
     p = online.empty_particles(jax.random.key(0), 1, ev, V, hyper, FIXED)
     st = jax.tree.map(lambda a: a[0], p.stats)
     for t in range(len(C)):
-        st = online._add(st, ev.x[t], ev.tokens[t], ev.mask[t], C[t], i[t], g[t],
+        st = online._add(st, ev.event(t), C[t], i[t], g[t],
                          jnp.asarray(s[t], jnp.float32), 1.0)
     return st
 
@@ -66,11 +66,15 @@ def test_joint_is_the_batch_template_models_joint():
     assert np.ptp(gaps) < 1e-3
 
 
-def test_conditional_is_the_ratio_of_joints():
+SYLLABLES = [[3, 5], [3], [5, 5, 7], [3, 7]]  # features of the 4 events (a repeat in one)
+
+
+@pytest.mark.parametrize("syllables", [None, SYLLABLES])
+def test_conditional_is_the_ratio_of_joints(syllables):
     """log_conditional's joint over (C, g, pattern) plus its spot term is, for every value of
     event t's indices, the joint with t at that value minus the joint without t (one constant
     over the values)."""
-    ev, V = online.events(X, O), O.shape[1]
+    ev, V = online.events(X, O, syllables), O.shape[1]
     rng = np.random.default_rng(1)
     C, i, g, s = _random_state(rng, ev, TINY, 3)
     C, i, g = (np.append(a, online.UNSEEN) for a in (C, i, g))
@@ -88,7 +92,7 @@ def test_conditional_is_the_ratio_of_joints():
         if not np.isfinite(joint[l, gg, p]):
             assert np.any(np.asarray(pats[p]) * (1 - np.asarray(ev.mask[3])))
             continue
-        full = online._add(rest, ev.x[3], ev.tokens[3], ev.mask[3], l, k, gg, pats[p], 1.0)
+        full = online._add(rest, ev.event(3), l, k, gg, pats[p], 1.0)
         gaps.append(float(online.log_joint(full, TINY, V, ev.centre)) - base
                     - float(joint[l, gg, p] + spots[k, l]))
     assert len(gaps) == TINY.L * TINY.K * TINY.G * 4 and np.ptp(gaps) < 1e-3
@@ -99,10 +103,10 @@ X3 = X[:3]
 O3 = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.float32)
 
 
-def _posterior(hyper, words, beta0_grid=None):
+def _posterior(hyper, words, beta0_grid=None, syllables=None):
     """{(C, i, g canonical, switches[, β0]): p} over every state of the 3 events (and every β0
     of ``beta0_grid``, uniform a priori), the joints of all states in one vmapped call."""
-    ev, V = online.events(X3, O3), O3.shape[1]
+    ev, V = online.events(X3, O3, syllables), O3.shape[1]
     switch_values = [(1.0,)] if words == "all" else [(0.0,), (1.0,)]
     states = list(itertools.product(
         itertools.product(range(hyper.L), repeat=3), itertools.product(range(hyper.K), repeat=3),
@@ -146,31 +150,32 @@ def _chisquare(observed: dict, exact: dict, n: int) -> float:
 BETA0_GRID = (0.2, 2.0)
 
 
-@pytest.mark.parametrize("words,hyper,grid", [
-    ("templates", TINY._replace(K=1), None),   # concepts, templates and switches
-    ("all", TINY._replace(G=1), None),         # concepts and positions, the paper's words
-    ("all", TINY._replace(G=1, K=1), BETA0_GRID),  # concepts and β0 on its hyper-prior
+@pytest.mark.parametrize("words,hyper,grid,syllables", [
+    ("templates", TINY._replace(K=1), None, None),   # concepts, templates and switches
+    ("all", TINY._replace(G=1), None, None),         # concepts and positions, the paper's words
+    ("all", TINY._replace(G=1, K=1), BETA0_GRID, None),  # concepts and β0 on its hyper-prior
+    ("templates", TINY._replace(K=1), None, [[2, 4], [4], [2, 2]]),  # and syllable features
 ])
-def test_particles_match_the_enumerated_posterior(words, hyper, grid):
+def test_particles_match_the_enumerated_posterior(words, hyper, grid, syllables):
     """With the lag covering every event and many sweeps, the particles after the last event
     are draws from the exact posterior (chi-square), β0 among them where it has a grid; the
     posterior of other word priors is rejected, so the test has power."""
     R = 3000
     settings = online.OnlineSettings(particles=R, lag=3, sweeps=12, ess=1.01, words=words,
                                      grids=(grid, None, None))
-    r = online.learn_online(jax.random.key(3), X3, O3, hyper, settings)
+    r = online.learn_online(jax.random.key(3), X3, O3, hyper, settings, syllables=syllables)
     p = r.particles
     assert np.allclose(np.asarray(p.log_w), -np.log(R))      # resampled at every step
     observed = {}
     for C, i, g, s, h in zip(*(np.asarray(a) for a in (p.C, p.i, p.g, p.s, p.h))):
         key = _key(C, i, g, s) + (() if grid is None else (min(grid, key=lambda b: abs(b - h[0])),))
         observed[key] = observed.get(key, 0) + 1
-    exact = _posterior(hyper, words, grid)
+    exact = _posterior(hyper, words, grid, syllables)
     assert set(observed) <= set(exact)
     assert _chisquare(observed, exact, R) > 1e-3
     if grid is None:
         other = _posterior(hyper._replace(beta0=3.0, beta_bg=3.0,
-                                          V0=((2.0, 0.0), (0.0, 2.0))), words)
+                                          V0=((2.0, 0.0), (0.0, 2.0))), words, None, syllables)
     else:   # the exact posterior with the two values of β0 swapped
         other = {k[:-1] + (grid[1 - grid.index(k[-1])],): v for k, v in exact.items()}
     assert _chisquare(observed, other, R) < 1e-6
@@ -192,8 +197,8 @@ def test_one_particle_without_rejuvenation_draws_each_event_once():
     # event 3's draws from the particle's state after 3 events, over 4000 keys
     start = jax.tree.map(lambda a: a, p)
     start = start._replace(C=start.C.at[0, 3].set(online.UNSEEN))
-    rest = online._add(jax.tree.map(lambda a: a[0], p.stats), ev.x[3], ev.tokens[3],
-                       ev.mask[3], p.C[0, 3], p.i[0, 3], p.g[0, 3], p.s[0, 3], -1.0)
+    rest = online._add(jax.tree.map(lambda a: a[0], p.stats), ev.event(3), p.C[0, 3],
+                       p.i[0, 3], p.g[0, 3], p.s[0, 3], -1.0)
     start = start._replace(stats=jax.tree.map(lambda a: a[None], rest))
     keys = jax.random.split(jax.random.key(9), 4000)
     draws = jax.vmap(lambda k: online.online_step(k, start, ev, 3, hyper=TINY,
@@ -213,6 +218,29 @@ def test_one_particle_without_rejuvenation_draws_each_event_once():
     assert _chisquare(observed, exact, len(keys)) > 1e-3
 
 
+def test_widening_the_tables_changes_no_probability():
+    """A stream's tables widened (more word columns, more token slots): the joint of the same
+    indices and the next event's conditional are unchanged, and V (the words known), not the
+    tables' width, is the Dirichlets' dimension."""
+    ev, V = online.events(X, O), O.shape[1]
+    C, i, g, s = _random_state(np.random.default_rng(1), ev, TINY, 3)
+    rest = _stats(ev, V, TINY, C, i, g, s)
+    T = ev.tokens.shape[1]
+    p = online.empty_particles(jax.random.key(0), 1, ev, V, TINY, FIXED)
+    p = p._replace(stats=jax.tree.map(lambda a: a[None], rest))
+    wide, wide_ev = online.widened(p, ev, 7, T + 2)
+    wide_rest = jax.tree.map(lambda a: a[0], wide.stats)
+    assert wide_rest.n_vl.shape[0] == 7 and wide_ev.tokens.shape[1] == T + 2
+    np.testing.assert_allclose(online.log_joint(wide_rest, TINY, V, ev.centre),
+                               online.log_joint(rest, TINY, V, ev.centre), rtol=1e-6)
+    narrow = online.log_conditional(rest, ev, 3, TINY, V, online.word_patterns(T, "templates"))
+    broad = online.log_conditional(wide_rest, wide_ev, 3, TINY, V,
+                                   online.word_patterns(T + 2, "templates"))
+    np.testing.assert_allclose(broad.log_predictive, narrow.log_predictive, rtol=1e-5)
+    assert float(online.log_joint(wide_rest, TINY, 7, ev.centre)) != pytest.approx(
+        float(online.log_joint(rest, TINY, V, ev.centre)))
+
+
 def test_bad_words_are_refused():
     with pytest.raises(SpcoaError, match="whole word counts"):
         online.events(X, O * 0.5)
@@ -226,6 +254,18 @@ SENTENCES = ["ここ わ だいどころ", "だいどころ です", "ここ わ
              "だいどころ だ よ", "げんかん だ よ", "ここ が だいどころ", "ここ が げんかん"]
 
 
+def _two_rooms(folder) -> list[str]:
+    """Explicit files of 16 utterances in two rooms 8 m apart, taught alternately: the flags."""
+    labels = [0, 0, 1, 1, 0, 1, 0, 1] * 2
+    rng = np.random.default_rng(0)
+    x = np.array([[0.0, 0.0], [6.0, 5.0]])[labels] + rng.normal(0, 0.2, (16, 2))
+    (folder / "p.txt").write_text("".join(f"{a:.3f} {b:.3f}\n" for a, b in x))
+    (folder / "s.txt").write_text("\n".join(SENTENCES * 2) + "\n", encoding="utf-8")
+    (folder / "l.txt").write_text(",".join(map(str, labels)) + "\n")
+    return ["--positions", str(folder / "p.txt"), "--sentences", str(folder / "s.txt"),
+            "--labels", str(folder / "l.txt")]
+
+
 def test_learn_online_command_recovers_two_places_and_plots(tmp_path, capsys):
     """``spcoa learn --online`` on explicit files of two rooms apart, taught alternately: the
     two concepts are found (ARI_C 1), the JSON has one entry a step and the names, ``spcoa plot``
@@ -234,15 +274,8 @@ def test_learn_online_command_recovers_two_places_and_plots(tmp_path, capsys):
 
     from spcoa_jax.cli import main
 
-    labels = [0, 0, 1, 1, 0, 1, 0, 1] * 2
-    rng = np.random.default_rng(0)
-    x = np.array([[0.0, 0.0], [6.0, 5.0]])[labels] + rng.normal(0, 0.2, (16, 2))
-    (tmp_path / "p.txt").write_text("".join(f"{a:.3f} {b:.3f}\n" for a, b in x))
-    (tmp_path / "s.txt").write_text("\n".join(SENTENCES * 2) + "\n", encoding="utf-8")
-    (tmp_path / "l.txt").write_text(",".join(map(str, labels)) + "\n")
+    files = _two_rooms(tmp_path) + ["--names", str(tmp_path / "n.txt")]
     (tmp_path / "n.txt").write_text("daidokoro\ngeNkaN\n")
-    files = ["--positions", str(tmp_path / "p.txt"), "--sentences", str(tmp_path / "s.txt"),
-             "--labels", str(tmp_path / "l.txt"), "--names", str(tmp_path / "n.txt")]
     out = tmp_path / "online"
     code = main(["learn", *files, "--online", "--seeds", "2", "--particles", "30", "--lag", "3",
                  "--rejuvenate", "2", "--out", str(out), "--json"])
@@ -261,3 +294,70 @@ def test_learn_online_command_recovers_two_places_and_plots(tmp_path, capsys):
     assert "not online" in capsys.readouterr().err
     assert main(["learn", *files, "--online", "--particles", "0"]) == 2
     assert "--particles >= 1" in capsys.readouterr().err
+
+
+def test_learn_online_segments_lattices_as_it_goes(tmp_path, capsys):
+    """``--online --words lattice``: the simulated recognizer's lattices of the two rooms'
+    sentences segmented online; the spots are found (ARI_i 1), the words heard are scored
+    (sentence PAR); segmenting all at once (nbest1) and a negative --segment-sweeps are
+    refused."""
+    import json
+
+    from spcoa_jax.cli import main
+
+    files = _two_rooms(tmp_path)
+    assert main(["learn", *files, "--online", "--words", "lattice", "--seeds", "1",
+                 "--particles", "30", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["words"] == "lattice" and result["segment_sweeps"] == 10
+    assert result["syllable_features"] is False  # online: off by default
+    assert result["per_seed"]["ARI_i"] == [1.0]
+    assert 0.6 < result["PAR_sentence"]["mean"] <= 1.0
+    assert len(result["per_step"]["seconds"]) == 16
+    assert main(["learn", *files, "--online", "--words", "nbest1"]) == 2
+    assert "not online" in capsys.readouterr().err
+    assert main(["learn", *files, "--online", "--words", "lattice", "--segment-sweeps",
+                 "-1"]) == 2
+    assert "--segment-sweeps >= 0" in capsys.readouterr().err
+
+
+def test_particle_theta_draws_the_posterior_of_its_counts():
+    """Θ drawn for concept-aided localization from a particle's counts: over 4,000 draws the
+    means of W (words, then the syllable features), π, λ and μ are the Dirichlet, Beta and NIW
+    posterior means of those counts, within 5 standard errors of the draws; the feature
+    columns carry no background mass. The counts move every mean far beyond that tolerance
+    from the prior's, so the check has power."""
+    ev, V = online.events(X, O, SYLLABLES), O.shape[1]
+    C, i, g = np.array([0, 0, 0, 1]), np.array([0, 0, 1, 1]), np.array([0, 1, 0, 1])
+    s = np.array(ev.mask, np.float32)  # every token a concept word but the 3rd event's
+    s[2] = 0.0
+    st = _stats(ev, V, TINY, C, i, g, s)
+    h = online.empty_particles(jax.random.key(0), 1, ev, V, TINY, FIXED).h[0]
+    features = np.array([3, 5, 7])
+    D = 4000
+    draw = jax.jit(jax.vmap(lambda k: online.particle_theta(k, st, h, TINY, V, ev.centre,
+                                                            features)))
+    th = draw(jax.random.split(jax.random.key(1), D))
+    n_vl, n_sl = np.asarray(st.n_vl)[:V].T, np.asarray(st.n_sl)[features].T
+    n_s, n_l = np.asarray(st.n_sl).sum(0), np.asarray(st.n_l)
+    b = TINY.beta0
+    mu_n = np.stack([(TINY.kappa0 * np.zeros(2) + X[i == k].sum(0)) / (TINY.kappa0 + (i == k).sum())
+                     for k in range(TINY.K)])
+    checks = {   # draws, posterior mean, prior mean
+        "W": (np.exp(th.log_W[:, :, :V]), (b + n_vl) / (V * b + n_vl.sum(1, keepdims=True)),
+              np.full((TINY.L, V), 1 / V)),
+        "F": (np.exp(th.log_W[:, :, V:]), (b + n_sl) / (online.SYLLABLES * b + n_s[:, None]),
+              np.full((TINY.L, 3), 1 / online.SYLLABLES)),
+        "pi": (np.exp(th.log_pi), (TINY.gamma / TINY.L + n_l) / (TINY.gamma + n_l.sum()),
+               np.full(TINY.L, 1 / TINY.L)),
+        "lambda": (np.exp(th.log_lambda), np.array(
+            (TINY.lambda_a + st.S[0]) / (TINY.lambda_a + TINY.lambda_b + st.S.sum())),
+            np.array(TINY.lambda_a / (TINY.lambda_a + TINY.lambda_b))),
+        "mu": (np.asarray(th.mu), mu_n, np.zeros((TINY.K, 2))),
+    }
+    for name, (draws, mean, prior) in checks.items():
+        se = np.asarray(draws).std(0) / np.sqrt(D)
+        np.testing.assert_array_less(np.abs(np.asarray(draws).mean(0) - mean), 5 * se + 1e-7,
+                                     err_msg=name)
+        assert np.max(np.abs(mean - prior) / (se + 1e-7)) > 20, name
+    assert np.all(np.asarray(th.log_W0)[:, V:] <= online.ABSENT_LOG_W)

@@ -19,7 +19,7 @@ from spcoa_jax.concepts.online import ONLINE_HYPER, OnlineSettings
 from spcoa_jax.concepts.store import save_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.baselines import BASELINES, kmeans_report
-from spcoa_jax.experiments.config import MODELS
+from spcoa_jax.experiments.config import MODELS, Learning, Speech
 from spcoa_jax.experiments.learning import (
     DIAGNOSTICS,
     concept_names,
@@ -60,10 +60,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lattice-format", default="auto", choices=FORMATS,
                         help="which lattice files to read where both are present")
     parser.add_argument("--syllable-features", action=argparse.BooleanOptionalAction,
-                        default=True,
+                        default=None,
                         help="with lattice or nbest1 words, also count each utterance's "
                              "syllables (its best path's), so that a name segmented in "
-                             "different ways still shares evidence (default on)")
+                             "different ways still shares evidence (default on; with "
+                             "--online off: there they merge places, docs/log.md)")
     parser.add_argument("--segment-iterations", type=int, default=100,
                         help="sweeps of the word segmentation (lattice, nbest1)")
     parser.add_argument("--model", default="spcoa", choices=MODELS)
@@ -105,6 +106,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="--online: the last events a step rejuvenates (0: none)")
     parser.add_argument("--rejuvenate", type=int, default=OnlineSettings().sweeps,
                         metavar="SWEEPS", help="--online: Gibbs sweeps over that lag a step")
+    parser.add_argument("--segment-sweeps", type=int, default=OnlineSettings().segment_sweeps,
+                        help="--online --words lattice: the segmenter's sweeps over the lag a "
+                             "step")
 
 
 def _teaching(args):
@@ -139,8 +143,10 @@ def main(args: argparse.Namespace) -> int:
     teaching_of, report, lattices = _teaching(args)
     if args.words is None:
         args.words = TRANSCRIPTS if lattices is None else "lattice"
+    if args.syllable_features is None:
+        args.syllable_features = (Learning if args.online else Speech)().syllable_features
     if args.online:
-        return _online(args, teaching_of, report)
+        return _online(args, teaching_of, report, lattices)
     baseline = (kmeans_report(teaching_of, args.seeds, args.seed_offset)
                 if args.baseline == "kmeans" else None)
     spec = model_spec(args.model, Hyper(), words=args.word_selection, sampler=args.sampler,
@@ -186,28 +192,36 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-def _online(args, teaching_of, report) -> int:
+def _online(args, teaching_of, report, lattices) -> int:
     """``--online``: the seeds learned online; the JSON of batch learning's scores, plus
     ``per_step`` (the first seed's) and the step times."""
-    for flag in ("particles", "lag", "rejuvenate"):
+    for flag in ("particles", "lag", "rejuvenate", "segment_sweeps"):
         if getattr(args, flag) < (1 if flag == "particles" else 0):
-            raise SpcoaError(f"expected --{flag} >= {1 if flag == 'particles' else 0}",
-                             key=flag)
-    settings = OnlineSettings(args.particles, args.lag, args.rejuvenate)
+            name = flag.replace("_", "-")
+            raise SpcoaError(f"expected --{name} >= {1 if flag == 'particles' else 0}",
+                             key=name)
+    settings = OnlineSettings(args.particles, args.lag, args.rejuvenate,
+                              segment_sweeps=args.segment_sweeps)
     scores, first = online_seeds(teaching_of, args.seeds, ONLINE_HYPER, settings,
-                                 seed_offset=args.seed_offset, speech=args.words)
+                                 seed_offset=args.seed_offset, speech=args.words,
+                                 lattices=lattices, syllable_features=args.syllable_features)
     result = {"model": "online", "words": args.words, "seeds": args.seeds,
               "seed_offset": args.seed_offset,
               "data": args.data or args.positions or f"world:{args.world}", **report,
               "particles": settings.particles, "lag": settings.lag,
               "rejuvenate": settings.sweeps, "ess": settings.ess, "word_model": settings.words,
-              **{k: mean_std(scores[k]) for k in ("ARI_C", "ARI_i") if scores[k]},
+              **({"lattice_folder": str(args.lattices)} if lattices is not None else {}),
+              **({"segment_sweeps": settings.segment_sweeps,
+                  "syllable_features": args.syllable_features} if args.words == "lattice"
+                 else {}),
+              **{k: mean_std(scores[k]) for k in ("ARI_C", "ARI_i", "PAR_sentence")
+                 if scores[k]},
               "concepts_used": mean_std(scores["concepts_used"]),
               "seconds": mean_std(scores["seconds"]),
               "step_seconds": step_seconds(first["per_step"]),
               "names": first["names"], "per_step": first["per_step"],
-              "per_seed": {k: scores[k] for k in ("ARI_C", "ARI_i", "concepts_used", "seconds")
-                           if scores[k]}}
+              "per_seed": {k: scores[k] for k in ("ARI_C", "ARI_i", "PAR_sentence",
+                                                  "concepts_used", "seconds") if scores[k]}}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,10 @@ and the counts they imply. Event t + 1 comes in and each particle
    most ``lag`` events, so a step's cost does not grow with t.
 
 Shapes are those of the whole teaching (N events; C = −1 marks one not yet heard, whose one-hot
-row is zero, so it counts nowhere): step t reuses step 1's program. ``words="all"`` keeps only
+row is zero, so it counts nowhere): step t reuses step 1's program. Words may come as a stream
+(an online segmenter's: :mod:`~spcoa_jax.speech.online_segment`), whose vocabulary grows: V,
+the Dirichlets' dimension, is then the number of words known at the step (traced), and the
+tables are widened, doubling, when the words outgrow them. ``words="all"`` keeps only
 the all-concept pattern: the paper's word model. A step reports the particle of the highest
 collapsed joint (:func:`log_joint`), as batch selection picks a chain.
 """
@@ -44,13 +47,22 @@ import numpy as np
 from jax.scipy.special import gammaln
 
 from kernels.resampling import systematic
-from kernels.samplers import gumbels
-from spcoa_jax.concepts.hyper import Counts, Hyper, log_niw_evidence_per_k
+from kernels.samplers import gumbels, log_gamma
+from spcoa_jax.concepts.hyper import (
+    ABSENT_LOG_W,
+    Counts,
+    Hyper,
+    Theta,
+    log_niw_evidence_per_k,
+    sample_theta,
+)
 from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, HyperPrior
+from spcoa_jax.concepts.switch import background_given_counts
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech.syllables import S as SYLLABLES
 
 WORD_MODELS = ("templates", "all")
-PARTICLES, LAG, SWEEPS, ESS = 30, 10, 2, 0.5
+PARTICLES, LAG, SWEEPS, ESS, SEGMENT_SWEEPS = 100, 10, 2, 0.5, 10
 """The defaults of :class:`OnlineSettings` (chosen on development data: docs/log.md)."""
 ONLINE_HYPER = Hyper()
 """The online learner's hyper-parameters (β0, V0 and β_bg where :data:`GRIDS` gives no grid)."""
@@ -59,6 +71,9 @@ GRIDS = (HyperPrior().beta0, HyperPrior().V0, BETA_BG_GRID)
 (``experiments.learning.model_spec``); None keeps :data:`ONLINE_HYPER`'s value."""
 MAX_TOKENS = 10
 """The most word tokens an utterance may have: its switch patterns (2^T) are enumerated."""
+STREAM_WIDTH, STREAM_TOKENS = 256, 8
+"""A word stream's first table width (words) and tokens an utterance: widened (doubled,
+tokens up to :data:`MAX_TOKENS`) when outgrown, each time a recompile of the step."""
 UNSEEN = -1
 """C, i and g of an event not yet heard (its one-hot rows are zero: it counts nowhere)."""
 INSERT, RESAMPLE, REJUVENATE, HYPER = range(4)
@@ -67,7 +82,9 @@ INSERT, RESAMPLE, REJUVENATE, HYPER = range(4)
 
 class OnlineSettings(NamedTuple):
     """R particles, the rejuvenation window (the last ``lag`` events; 0: none) and its Gibbs
-    sweeps, the ESS fraction below which the particles are resampled, and the word model."""
+    sweeps, the ESS fraction below which the particles are resampled, the word model, the
+    hyper-priors' grids, and (words from lattices) the online segmenter's sweeps over the same
+    window (:class:`~spcoa_jax.speech.online_segment.OnlineSegmenter`)."""
 
     particles: int = PARTICLES
     lag: int = LAG
@@ -75,6 +92,7 @@ class OnlineSettings(NamedTuple):
     ess: float = ESS
     words: str = "templates"
     grids: tuple = GRIDS
+    segment_sweeps: int = SEGMENT_SWEEPS  # lattice words: sweeps of the segmenter over the lag
 
 
 class Stats(NamedTuple):
@@ -91,6 +109,8 @@ class Stats(NamedTuple):
     n_k: jax.Array    # [K] events per position distribution
     sx_k: jax.Array   # [K, D] Σ (x − centre)
     sxx_k: jax.Array  # [K, D, D] Σ (x − centre)(x − centre)ᵀ
+    n_sl: jax.Array   # [SYLLABLES, L] syllable features per (syllable, concept)
+    n_ls: jax.Array   # [L] syllable features per concept
 
 
 class Particles(NamedTuple):
@@ -112,37 +132,70 @@ class Events(NamedTuple):
     tokens: jax.Array  # [N, T] word index of each token (0 where padded)
     mask: jax.Array    # [N, T] 1 for a real token
     centre: jax.Array  # [D] the first event's position (a fixed frame: the model is unchanged)
+    syllables: jax.Array      # [N, F] syllable features (of the utterance's best path)
+    syllable_mask: jax.Array  # [N, F] 1 for a real one (all 0: no features)
+
+    def event(self, t):
+        """Event t's (x, tokens, mask, syllables, syllable mask)."""
+        return (self.x[t], self.tokens[t], self.mask[t], self.syllables[t],
+                self.syllable_mask[t])
 
 
-def events(x, O) -> Events:
-    """Events of positions x [N, D] and word counts O [N, V] (integer counts: one token each)."""
+def token_row(counts, t: int, T: int | None = None):
+    """Event t's word counts [V] as (tokens, mask) [T] (T: as many as it has), refused unless
+    whole counts of at most :data:`MAX_TOKENS` tokens."""
+    counts = np.asarray(counts)
+    if np.any(counts != np.round(counts)) or np.any(counts < 0):
+        raise SpcoaError("the online learner takes whole word counts (transcribed or segmented "
+                         f"words), not weighted ones (utterance {t})", key="O")
+    row = np.repeat(np.arange(counts.shape[0]), counts.astype(int))
+    if row.size > MAX_TOKENS:
+        raise SpcoaError(f"utterance {t} has {row.size} word tokens; the online learner "
+                         f"enumerates each utterance's switch patterns and takes at most "
+                         f"{MAX_TOKENS}", key="O")
+    T = max(1, row.size) if T is None else T
+    tokens, mask = np.zeros(T, np.int32), np.zeros(T, np.float32)
+    tokens[:row.size], mask[:row.size] = row, 1.0
+    return tokens, mask
+
+
+def syllable_rows(syllables, N: int):
+    """Each event's syllable features (``syllables``: N sequences of syllable ids, or None) as
+    ids and mask [N, F]."""
+    rows = [np.asarray(r, np.int32) for r in (syllables or [()] * N)]
+    if len(rows) != N:
+        raise SpcoaError(f"{len(rows)} syllable sequences for {N} events", key="syllables")
+    if any(np.any((r < 0) | (r >= SYLLABLES)) for r in rows):
+        raise SpcoaError(f"syllable ids must lie in 0..{SYLLABLES - 1}", key="syllables")
+    F = max(1, max(r.size for r in rows))  # one masked slot where none: shapes stay non-empty
+    ids, mask = np.zeros((N, F), np.int32), np.zeros((N, F), np.float32)
+    for t, r in enumerate(rows):
+        ids[t, :r.size], mask[t, :r.size] = r, 1.0
+    return jnp.asarray(ids), jnp.asarray(mask)
+
+
+def events(x, O, syllables=None) -> Events:
+    """Events of positions x [N, D], word counts O [N, V] (integer counts: one token each) and
+    optional syllable features (N sequences of syllable ids: each utterance's best path)."""
     x = np.asarray(x, np.float32)
     O = np.asarray(O)
-    if np.any(O != np.round(O)) or np.any(O < 0):
-        raise SpcoaError("the online learner takes whole word counts (transcribed or segmented "
-                         "words), not weighted ones", key="O")
-    rows = [np.repeat(np.arange(O.shape[1]), O[t].astype(int)) for t in range(O.shape[0])]
-    T = max(1, max(len(r) for r in rows))
-    if T > MAX_TOKENS:
-        raise SpcoaError(f"an utterance has {T} word tokens; the online learner enumerates each "
-                         f"utterance's switch patterns and takes at most {MAX_TOKENS}", key="O")
-    tokens = np.zeros((len(rows), T), np.int32)
-    mask = np.zeros((len(rows), T), np.float32)
-    for t, r in enumerate(rows):
-        tokens[t, :len(r)], mask[t, :len(r)] = r, 1.0
+    T = max(len(token_row(o, t)[0]) for t, o in enumerate(O))
+    tokens, mask = map(np.stack, zip(*(token_row(o, t, T) for t, o in enumerate(O))))
     return Events(jnp.asarray(x - x[0]), jnp.asarray(tokens), jnp.asarray(mask),
-                  jnp.asarray(x[0]))
+                  jnp.asarray(x[0]), *syllable_rows(syllables, len(x)))
 
 
 def empty_particles(key, R: int, ev: Events, V: int, hyper: Hyper,
                     grids: tuple = GRIDS) -> Particles:
-    """R particles before the first event: no index set, each hyper-parameter with a grid drawn
-    from its uniform prior (the others at ``hyper``'s values)."""
+    """R particles before the first event, their word tables V wide: no index set, each
+    hyper-parameter with a grid drawn from its uniform prior (the others at ``hyper``'s
+    values)."""
     L, K, G = hyper.L, hyper.K, hyper.G
     (N, T), D = ev.tokens.shape, ev.x.shape[1]
     z = jnp.zeros
     stats = Stats(z((R, L)), z((R, K, L)), z((R, V, L)), z((R, L)), z((R, V, G)), z((R, G)),
-                  z((R, G)), z((R, 2)), z((R, K)), z((R, K, D)), z((R, K, D, D)))
+                  z((R, G)), z((R, 2)), z((R, K)), z((R, K, D)), z((R, K, D, D)),
+                  z((R, SYLLABLES, L)), z((R, L)))
     unseen = jnp.full((R, N), UNSEEN, jnp.int32)
     fixed = (hyper.beta0, hyper.V0[0][0], hyper.beta_bg)
     h = jnp.stack([jnp.full(R, v, jnp.float32) if grid is None else
@@ -163,9 +216,11 @@ def patterns(T: int) -> jax.Array:
     return jnp.asarray(list(itertools.product((0.0, 1.0), repeat=T)), jnp.float32)
 
 
-def _add(s: Stats, x, tokens, mask, l, k, g, switch, sign) -> Stats:
-    """``s`` with one event (position x, its tokens and their switches) at (l, k, g) added
-    (sign 1) or removed (−1); an UNSEEN event changes nothing."""
+def _add(s: Stats, event, l, k, g, switch, sign) -> Stats:
+    """``s`` with one event (``Events.event``: position, tokens, syllable features) and its
+    tokens' switches at (l, k, g) added (sign 1) or removed (−1); an UNSEEN event changes
+    nothing. Syllable features always count with the concept."""
+    x, tokens, mask, syl, syl_mask = event
     w = sign * (l >= 0)
     ol = jax.nn.one_hot(l, s.n_l.shape[0], dtype=jnp.float32)
     ok = jax.nn.one_hot(k, s.n_k.shape[0], dtype=jnp.float32)
@@ -176,7 +231,9 @@ def _add(s: Stats, x, tokens, mask, l, k, g, switch, sign) -> Stats:
                  s.m_vg.at[tokens].add(b[:, None] * og[None, :]), s.m_g + jnp.sum(b) * og,
                  s.u_g + w * og, s.S + jnp.stack([jnp.sum(c), jnp.sum(b)]),
                  s.n_k + w * ok, s.sx_k + w * ok[:, None] * x,
-                 s.sxx_k + w * ok[:, None, None] * jnp.outer(x, x))
+                 s.sxx_k + w * ok[:, None, None] * jnp.outer(x, x),
+                 s.n_sl.at[syl].add(w * syl_mask[:, None] * ol[None, :]),
+                 s.n_ls + w * jnp.sum(syl_mask) * ol)
 
 
 def _niw(s: Stats, centre) -> Counts:
@@ -184,19 +241,33 @@ def _niw(s: Stats, centre) -> Counts:
     return Counts(s.n_l, s.n_kl.T, None, s.n_k, s.sx_k, s.sxx_k, centre)
 
 
-def _urn(table, total, tokens, part, mask, prior: float, V: int):
+def _urn(table, total, tokens, part, mask, prior: float, V):
     """[P, M] log Π_n (table[w_n] + prior + earlier like tokens) / (total + V prior + earlier
     tokens) over the tokens of each pattern's ``part`` [P, T] (its concept or background
     tokens), for each of M urns (``table`` [V, M], ``total`` [M]): a Pólya urn's sequential
-    predictive, the Dirichlet–multinomial of the tokens in order."""
+    predictive, the Dirichlet–multinomial of the tokens in order.
+
+    No log over [P, T, M] (the hot spot: P = 2^T patterns): a numerator takes one of T values
+    per token and urn (the like tokens before it in its part: 0 .. T − 1), the denominators of
+    a pattern's k tokens are always the first k, so both are looked up in tables of T logs."""
     T = tokens.shape[0]
     before = jnp.tril(jnp.ones((T, T)), -1)                        # [n, m]: m before n
     like = before * (tokens[:, None] == tokens[None, :])
     taken = part * mask                                            # [P, T]
-    same, earlier = taken @ like.T, taken @ before.T               # [P, T]
-    num = jnp.log(table[tokens][None] + prior + same[:, :, None])  # [P, T, M]
-    den = jnp.log(total[None, None] + V * prior + earlier[:, :, None])
-    return jnp.einsum("pt,ptm->pm", taken, num - den)
+    same = (taken @ like.T).astype(jnp.int32)                      # [P, T]
+    j = jnp.arange(T, dtype=jnp.float32)
+    num = jnp.log(table[tokens][:, None, :] + prior + j[None, :, None])  # [n, same, M]
+
+    def repeats():  # a word said twice: its later tokens' numerators count its earlier ones
+        at = jnp.take_along_axis(num, same.T[:, :, None], axis=1) - num[:, :1, :]  # [T, P, M]
+        return jnp.einsum("pt,tpm->pm", taken, at)
+
+    no_repeat = taken @ num[:, 0, :]                               # every like count 0
+    words = no_repeat + jax.lax.cond(jnp.any(like > 0), repeats,
+                                     lambda: jnp.zeros_like(no_repeat))
+    den = jnp.cumsum(jnp.log(total[None, :] + V * prior + j[:, None]), axis=0)   # [k, M]
+    den = jnp.concatenate([jnp.zeros_like(den[:1]), den])[jnp.sum(taken, 1).astype(jnp.int32)]
+    return words - den
 
 
 class Conditional(NamedTuple):
@@ -224,13 +295,15 @@ class Conditional(NamedTuple):
 
 def log_conditional(s: Stats, ev: Events, t, hyper: Hyper, V: int, pats) -> Conditional:
     """Event t's :class:`Conditional` given the counts ``s`` of the other events."""
-    x, tokens, mask = ev.x[t], ev.tokens[t], ev.mask[t]
+    x, tokens, mask, syl, syl_mask = ev.event(t)
     c = _niw(s, ev.centre)
     with_x = c._replace(n_k=c.n_k + 1.0, sx_k=c.sx_k + x, sxx_k=c.sxx_k + jnp.outer(x, x))
     position = log_niw_evidence_per_k(with_x, hyper) - log_niw_evidence_per_k(c, hyper)
     spots = jnp.log(s.n_kl + hyper.alpha / hyper.K) + position[:, None]            # [K, L]
     concept = (jnp.log(s.n_l + hyper.gamma / hyper.L) - jnp.log(s.n_l + hyper.alpha)
-               + jax.nn.logsumexp(spots, axis=0))                                  # [L]
+               + jax.nn.logsumexp(spots, axis=0)                                   # [L]
+               + _urn(s.n_sl, s.n_ls, syl, jnp.ones((1, syl.shape[0])), syl_mask,
+                      hyper.beta0, SYLLABLES)[0])                                  # features
     words_c = _urn(s.n_vl, s.n_lw, tokens, pats, mask, hyper.beta0, V)             # [P, L]
     words_b = _urn(s.m_vg, s.m_g, tokens, 1.0 - pats, mask, hyper.beta_bg, V)      # [P, G]
     both = jnp.stack([pats, 1.0 - pats]) * mask                                    # [2, P, T]
@@ -272,7 +345,7 @@ def _insert(key, C, i, g, sw, s: Stats, h, ev: Events, t, hyper: Hyper, V: int, 
     """Event t drawn from its conditional (the optimal proposal): (C, i, g, s, stats, log
     predictive)."""
     l, k, gg, switch, log_pred = _draw(key, s, ev, t, at_values(hyper, h), V, pats)
-    s = _add(s, ev.x[t], ev.tokens[t], ev.mask[t], l, k, gg, switch, 1.0)
+    s = _add(s, ev.event(t), l, k, gg, switch, 1.0)
     return (*_set(C, i, g, sw, t, l, k, gg, switch), s, log_pred)
 
 
@@ -287,12 +360,12 @@ def _rejuvenate(key, C, i, g, sw, s: Stats, h, ev: Events, t, hyper: Hyper, V: i
         C, i, g, sw, s = carry
         key, j = kj
         live, j = j >= 0, jnp.maximum(j, 0)
-        x, tokens, mask = ev.x[j], ev.tokens[j], ev.mask[j]
-        rest = _add(s, x, tokens, mask, C[j], i[j], g[j], sw[j], -1.0)
+        event = ev.event(j)
+        rest = _add(s, event, C[j], i[j], g[j], sw[j], -1.0)
         l, k, gg, switch, _ = _draw(key, rest, ev, j, hyper, V, pats)
         l, k, gg = (jnp.where(live, a, b) for a, b in ((l, C[j]), (k, i[j]), (gg, g[j])))
         switch = jnp.where(live, switch, sw[j])
-        s = _add(rest, x, tokens, mask, l, k, gg, switch, 1.0)
+        s = _add(rest, event, l, k, gg, switch, 1.0)
         return (*_set(C, i, g, sw, j, l, k, gg, switch), s), None
 
     keys = jax.random.split(key, order.shape[0])
@@ -310,24 +383,26 @@ def word_patterns(T: int, words: str) -> jax.Array:
 
 def _draw_values(key, s: Stats, h, hyper: Hyper, V: int, centre, grids: tuple):
     """Each hyper-parameter with a grid drawn in turn from its conditional given the counts and
-    the others: the collapsed joint at each grid value (its prior is uniform)."""
+    the others: at each grid value the terms of the collapsed joint it enters (its prior is
+    uniform; the other terms cancel)."""
     for j, grid in enumerate(grids):
         if grid is None:
             continue
         values = jnp.asarray(grid, jnp.float32)
-        lj = jax.vmap(lambda v: log_joint(s, at_values(hyper, h.at[j].set(v)), V, centre))(
-            values)
+        term = _TERM_OF_VALUE[j]
+        lj = jax.vmap(lambda v: term(s, at_values(hyper, h.at[j].set(v)), V, centre))(values)
         pick = jnp.argmax(lj + gumbels(jax.random.fold_in(key, j), lj.shape))
         h = h.at[j].set(values[pick])
     return h
 
 
-@partial(jax.jit, static_argnames=("hyper", "settings", "V"))
+@partial(jax.jit, static_argnames=("hyper", "settings"))
 def online_step(key, p: Particles, ev: Events, t, *, hyper: Hyper, settings: OnlineSettings,
-                V: int):
+                V):
     """Event ``t`` into the particles: insert (and reweight), resample if the ESS is low,
-    rejuvenate the indices of the last events and the hyper-parameters. Returns the particles
-    and whether they were resampled."""
+    rejuvenate the indices of the last events and the hyper-parameters. ``V``: the words known
+    (the Dirichlets' dimension; traced, so a vocabulary that grows does not recompile). Returns
+    the particles and whether they were resampled."""
     R = p.C.shape[0]
     pats = word_patterns(ev.tokens.shape[1], settings.words)
     keys = jax.random.split(jax.random.fold_in(key, INSERT), R)
@@ -350,42 +425,83 @@ def online_step(key, p: Particles, ev: Events, t, *, hyper: Hyper, settings: Onl
     return Particles(*idx, s, log_w, h), resample
 
 
+def _dm(n, a, axis=-1, m=None):
+    """log DirMult of ordered draws with counts n, prior a each, over m outcomes (a word
+    table's m is V, the words known, not its width)."""
+    m = n.shape[axis] if m is None else m
+    return (gammaln(m * a) - gammaln(m * a + n.sum(axis))
+            + jnp.sum(gammaln(n + a) - gammaln(a), axis=axis))
+
+
+def _words_term(s: Stats, hyper: Hyper, V, centre):
+    return (jnp.sum(_dm(s.n_vl, hyper.beta0, axis=0, m=V))
+            + jnp.sum(_dm(s.n_sl, hyper.beta0, axis=0)))
+
+
+def _positions_term(s: Stats, hyper: Hyper, V, centre):
+    return jnp.sum(log_niw_evidence_per_k(_niw(s, centre), hyper))
+
+
+def _background_term(s: Stats, hyper: Hyper, V, centre):
+    return jnp.sum(_dm(s.m_vg, hyper.beta_bg, axis=0, m=V))
+
+
+_TERM_OF_VALUE = (_words_term, _positions_term, _background_term)
+"""The joint's terms that (β0, v, β_bg) enter: all a value's grid conditional needs."""
+
+
 def log_joint(s: Stats, hyper: Hyper, V: int, centre):
     """log p(x, tokens, C, i, g, s | h) of the events a particle has heard, Θ integrated out:
     the Dirichlet–multinomials of the concepts, spots, templates, concept and background words
-    (tokens in order) and switches, and the positions' NIW evidence."""
+    (tokens in order), syllable features and switches, and the positions' NIW evidence."""
     L, K, G = hyper.L, hyper.K, hyper.G
-
-    def dm(n, a, axis=-1):  # log DirMult of ordered draws with counts n, prior a each
-        m = n.shape[axis]
-        return (gammaln(m * a) - gammaln(m * a + n.sum(axis))
-                + jnp.sum(gammaln(n + a) - gammaln(a), axis=axis))
-
     a, b = hyper.lambda_a, hyper.lambda_b
-    return (dm(s.n_l, hyper.gamma / L) + jnp.sum(dm(s.n_kl, hyper.alpha / K, axis=0))
-            + dm(s.u_g, hyper.eta / G) + jnp.sum(dm(s.n_vl, hyper.beta0, axis=0))
-            + jnp.sum(dm(s.m_vg, hyper.beta_bg, axis=0))
+    return (_dm(s.n_l, hyper.gamma / L) + jnp.sum(_dm(s.n_kl, hyper.alpha / K, axis=0))
+            + _dm(s.u_g, hyper.eta / G)
             + gammaln(a + b) - gammaln(a) - gammaln(b) + gammaln(a + s.S[0]) + gammaln(b + s.S[1])
             - gammaln(a + b + s.S.sum())
-            + jnp.sum(log_niw_evidence_per_k(_niw(s, centre), hyper)))
+            + sum(term(s, hyper, V, centre) for term in _TERM_OF_VALUE))
 
 
-@partial(jax.jit, static_argnames=("hyper", "V"))
-def particle_joints(p: Particles, centre, *, hyper: Hyper, V: int):
+@partial(jax.jit, static_argnames=("hyper",))
+def particle_joints(p: Particles, centre, *, hyper: Hyper, V):
     """[R] :func:`log_joint` of each particle at its hyper-parameters."""
     return jax.vmap(lambda s, h: log_joint(s, at_values(hyper, h), V, centre))(p.stats, p.h)
 
 
-def posterior_log_W(s: Stats, beta0):
-    """[L, V] log E[W_l | the particle's concept tokens]: (n_lv + β0) / (n_l + V β0)."""
-    V = s.n_vl.shape[0]
-    return jnp.log((s.n_vl.T + beta0) / (s.n_lw[:, None] + V * beta0))
+def posterior_log_W(s: Stats, beta0, V: int | None = None):
+    """[L, V] log E[W_l | the particle's concept tokens]: (n_lv + β0) / (n_l + V β0), over the
+    first V words of the tables (default: all)."""
+    V = s.n_vl.shape[0] if V is None else V
+    return jnp.log((s.n_vl[:V].T + beta0) / (s.n_lw[:, None] + V * beta0))
+
+
+def particle_theta(key, s: Stats, h, hyper: Hyper, V: int, centre, features=()) -> Theta:
+    """Θ ~ p(Θ | a particle's indices, switches and data) at its hyper-parameters ``h``: W, μ,
+    Σ, φ, π as batch learning draws them given the indices (eqs. 15–20, ``sample_theta``), and
+    the background words W_0 = Σ_g ρ_g ψ_g and λ given the switches (``sample_background``):
+    the Θ that concept-aided localization reads, over the first V words and then the syllable
+    features ``features`` (syllable ids: log W's columns after the words hold each concept's
+    syllable distribution there, so p(O_t | l) is the words' times the features'; W_0 puts no
+    mass on them, as features are never background)."""
+    hyper = at_values(hyper, h)
+    k_theta, k_background, k_features = jax.random.split(key, 3)
+    c = Counts(s.n_l, s.n_kl.T, s.n_vl[:V].T, s.n_k, s.sx_k, s.sxx_k, centre)
+    theta, _ = sample_theta(k_theta, c, hyper)
+    log_W0, log_lambda = background_given_counts(k_background, s.m_vg[:V].T, s.u_g, s.S[0],
+                                                 hyper)
+    if len(features):
+        log_F = log_gamma(k_features, hyper.beta0 + s.n_sl.T)                 # [L, SYLLABLES]
+        log_F = (log_F - jax.nn.logsumexp(log_F, axis=1, keepdims=True))[:, np.asarray(features)]
+        theta = theta._replace(log_W=jnp.concatenate([theta.log_W, log_F], axis=1))
+        log_W0 = jnp.concatenate([log_W0, jnp.full(len(features), ABSENT_LOG_W)])
+    return theta._replace(log_W0=log_W0, log_lambda=log_lambda)
 
 
 class OnlineResult(NamedTuple):
-    """The final particles, the selected particle (``best``) and its indices, and per step the
+    """The final particles, the selected particle (``best``) and its indices, per step the
     selected particle's concepts, the step's seconds (the first includes compiling) and whether
-    the particles were resampled."""
+    the particles were resampled, and the words heard."""
 
     particles: Particles
     best: int
@@ -394,20 +510,54 @@ class OnlineResult(NamedTuple):
     C_steps: list        # per step t, C_{1:t} of the particle selected after it
     seconds: list
     resampled: list
+    O: np.ndarray        # [N, V] the words heard (V: all the words known at the end)
 
 
-def learn_online(key, x, O, hyper: Hyper = ONLINE_HYPER,
-                 settings: OnlineSettings = OnlineSettings(), on_step=None) -> OnlineResult:
-    """The events (x [N, D], O [N, V] whole word counts, in teaching order) through the filter.
-    ``on_step(t, C_{1:t})`` is called after each step. Event t draws from ``fold_in(key, t)``,
-    the particles' start (their hyper-parameters) from ``fold_in(key, N)``."""
-    ev = events(x, O)
-    V = int(np.asarray(O).shape[1])
-    p = empty_particles(jax.random.fold_in(key, ev.x.shape[0]), settings.particles, ev, V, hyper,
+def widened(p: Particles, ev: Events, V: int, T: int) -> tuple[Particles, Events]:
+    """The particles' word tables V wide and the events' (and switches') T tokens wide: room
+    for the words and tokens a stream brings (zero padding counts nowhere)."""
+    def pad(a, axis, to):
+        return jnp.pad(a, [(0, to - a.shape[axis] if d == axis else 0) for d in range(a.ndim)])
+
+    stats = p.stats._replace(n_vl=pad(p.stats.n_vl, 1, V), m_vg=pad(p.stats.m_vg, 1, V))
+    return (p._replace(s=pad(p.s, 2, T), stats=stats),
+            ev._replace(tokens=pad(ev.tokens, 1, T), mask=pad(ev.mask, 1, T)))
+
+
+def learn_online(key, x, words, hyper: Hyper = ONLINE_HYPER,
+                 settings: OnlineSettings = OnlineSettings(), on_step=None,
+                 syllables=None) -> OnlineResult:
+    """The events (positions x [N, D] in teaching order) through the filter. ``words``: their
+    whole word counts O [N, V], or a stream ``words(t)`` → event t's counts over the words
+    known by then (their number V_t may grow; an online segmenter's ``hear``). Widening the
+    tables for a stream's new words or longer utterances recompiles the step (doubling: a few
+    times in a run). ``syllables``: each event's syllable features (its utterance's best path,
+    syllable ids; event t's read at step t), or None. ``on_step(t, C_{1:t})`` is called after
+    each step. Event t draws from
+    ``fold_in(key, t)``, the particles' start (their hyper-parameters) from ``fold_in(key, N)``."""
+    x = np.asarray(x, np.float32)
+    N = x.shape[0]
+    if callable(words):  # room from the start for most streams: each widening recompiles
+        hear, width, T = words, STREAM_WIDTH, STREAM_TOKENS
+    else:
+        O = np.asarray(words)
+        hear, width, T = (lambda t: O[t]), O.shape[1], events(x, O).tokens.shape[1]
+    ev = Events(jnp.asarray(x - x[0]), jnp.zeros((N, T), jnp.int32),
+                jnp.zeros((N, T), jnp.float32), jnp.asarray(x[0]), *syllable_rows(syllables, N))
+    p = empty_particles(jax.random.fold_in(key, N), settings.particles, ev, width, hyper,
                         settings.grids)
-    C_steps, seconds, resampled = [], [], []
-    for t in range(ev.x.shape[0]):  # the events arrive one at a time: the loop is time itself
+    C_steps, seconds, resampled, rows = [], [], [], []
+    for t in range(N):  # the events arrive one at a time: the loop is time itself
         start = time.perf_counter()
+        counts = np.asarray(hear(t))
+        tokens, mask = token_row(counts, t)
+        if counts.shape[0] > width or tokens.size > T:
+            width = width if counts.shape[0] <= width else 2 * counts.shape[0]
+            T = T if tokens.size <= T else MAX_TOKENS
+            p, ev = widened(p, ev, width, T)
+        tokens, mask = token_row(counts, t, T)
+        ev = ev._replace(tokens=ev.tokens.at[t].set(tokens), mask=ev.mask.at[t].set(mask))
+        V = counts.shape[0]
         p, r = online_step(jax.random.fold_in(key, t), p, ev, t, hyper=hyper,
                            settings=settings, V=V)
         best = int(jnp.argmax(particle_joints(p, ev.centre, hyper=hyper, V=V)))
@@ -415,7 +565,9 @@ def learn_online(key, x, O, hyper: Hyper = ONLINE_HYPER,
         seconds.append(time.perf_counter() - start)
         C_steps.append(C)
         resampled.append(bool(r))
+        rows.append(counts)
         if on_step is not None:
             on_step(t, C)
+    O = np.stack([np.pad(c, (0, V - c.shape[0])) for c in rows]).astype(np.float32)
     return OnlineResult(p, best, C_steps[-1], np.asarray(p.i[best]), C_steps, seconds,
-                        resampled)
+                        resampled, O)

@@ -239,12 +239,18 @@ def sample_background(key, O, concept, hyper: Hyper, word_mask, g=None, template
     g = jnp.zeros(O.shape[0], jnp.int32) if g is None else g
     background = jnp.where(word_mask, background_table(O, concept, g, templates), 0.0)
     u_g = jnp.sum(jax.nn.one_hot(g, templates, dtype=jnp.float32), 0)
-    shapes = jnp.concatenate([(hyper.beta_bg + background).reshape(-1)]
+    return background_given_counts(key, background, u_g, jnp.sum(concept), hyper, word_mask)
+
+
+def background_given_counts(key, m_gv, u_g, concept_tokens, hyper: Hyper, word_mask=True):
+    """:func:`sample_background` from the counts: background tokens per (template, word)
+    ``m_gv`` [G, V], events per template ``u_g`` [G] and the concept tokens in all."""
+    templates, V = m_gv.shape
+    shapes = jnp.concatenate([(hyper.beta_bg + m_gv).reshape(-1)]
                              + ([hyper.eta / templates + u_g] if templates > 1 else [])
-                             + [jnp.stack([hyper.lambda_a + jnp.sum(concept),
-                                           hyper.lambda_b + jnp.sum(background)])])
+                             + [jnp.stack([hyper.lambda_a + concept_tokens,
+                                           hyper.lambda_b + jnp.sum(m_gv)])])
     gam = log_gamma(key, shapes)
-    V = background.shape[-1]
     log_psi = jnp.where(word_mask, gam[:templates * V].reshape(templates, V), -jnp.inf)
     log_psi = log_psi - jax.scipy.special.logsumexp(log_psi, axis=-1, keepdims=True)
     if templates > 1:

@@ -21,6 +21,7 @@ from typing import Any
 
 from spcoa_jax.concepts.fit import SELECTIONS, WORD_MODES, ModelSpec
 from spcoa_jax.concepts.gibbs import SAMPLERS, SWITCH_STARTS
+from spcoa_jax.concepts.online import OnlineSettings
 from spcoa_jax.data import sigverse_v2
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.localize.presets import CONCEPT_MCL
@@ -116,6 +117,24 @@ class Gibbs:
     eta: float = _SPEC.hyper.eta  # their proportions ρ ~ Dir(η/G)
 
 
+_ONLINE = OnlineSettings()
+
+
+@dataclass(frozen=True)
+class Learning:
+    """[learning]: how the spcoa model learns. ``online``: one teaching event at a time through
+    the particle filter of :mod:`~spcoa_jax.concepts.online` (its settings below; lattice and
+    nbest1 words segmented online too, :mod:`~spcoa_jax.speech.online_segment`) instead of
+    [gibbs]'s batch sampler; the baselines (spcoa_paper, dpm) stay batch."""
+
+    online: bool = False
+    particles: int = _ONLINE.particles
+    lag: int = _ONLINE.lag              # the last events (and utterances) a step revisits
+    sweeps: int = _ONLINE.sweeps        # Gibbs sweeps over the lag a step
+    segment_sweeps: int = _ONLINE.segment_sweeps  # the segmenter's sweeps over the lag a step
+    syllable_features: bool = False  # speech.syllable_features online: off, they merge places
+
+
 @dataclass(frozen=True)
 class MCL:
     particles: int = 1000
@@ -167,6 +186,7 @@ class Config:
     teaching: Teaching = field(default_factory=Teaching)
     speech: Speech = field(default_factory=Speech)
     gibbs: Gibbs = field(default_factory=Gibbs)
+    learning: Learning = field(default_factory=Learning)
     mcl: MCL = field(default_factory=MCL)
     distributed: Distributed = field(default_factory=Distributed)
     stress: Stress = field(default_factory=Stress)
@@ -187,15 +207,16 @@ _POSITIVE = {"experiment.trials", "experiment.batch", "experiment.workers", "spe
              "gibbs.chains", "gibbs.iterations", "gibbs.L", "gibbs.K", "mcl.particles",
              "mcl.max_vocab", "distributed.num_processes", "stress.seeds", "gibbs.alpha", "gibbs.gamma",
              "gibbs.beta0", "gibbs.kappa0", "gibbs.V0", "gibbs.nu0", "gibbs.G",
-             "gibbs.eta"}
+             "gibbs.eta", "learning.particles"}
 _NON_NEGATIVE = {"experiment.first_trial", "stress.first_seed", "speech.noise", "speech.type_moves", "gibbs.anneal",
-                 "gibbs.split_merge", "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
+                 "gibbs.split_merge", "learning.lag", "learning.sweeps",
+                 "learning.segment_sweeps", "mcl.lag", "mcl.ess_threshold", "mcl.concept_proposal", "mcl.speech_epsilon"}
 _BELOW_ONE = {"mcl.speech_epsilon"}
 _MAY_BE_EMPTY = {"stress.datasets"}   # empty: no stress protocol (the config's other runs)
 
 
 _SECTIONS = {"experiment": Experiment, "world": World, "dataset": Dataset, "teaching": Teaching,
-             "speech": Speech, "gibbs": Gibbs, "mcl": MCL, "distributed": Distributed,
+             "speech": Speech, "gibbs": Gibbs, "learning": Learning, "mcl": MCL, "distributed": Distributed,
              "stress": Stress}
 
 
@@ -269,7 +290,7 @@ def from_dict(raw: dict, where=None) -> Config:
                              key=f"sweep.{dotted}")
         points.append((dotted, tuple(_check_value(dotted, v, default, where) for v in values)))
     config = Config(**sections, sweep=tuple(points))
-    return _check_dataset(config, where)
+    return _check_together(config, where)
 
 
 def _flatten(table: dict, prefix: str = ""):
@@ -280,7 +301,8 @@ def _flatten(table: dict, prefix: str = ""):
             yield f"{prefix}{k}", v
 
 
-def _check_dataset(config: Config, where) -> Config:
+def _check_together(config: Config, where) -> Config:
+    """What one key cannot say alone: the keys that need others, the folders that must exist."""
     if config.world.source != "dataset":
         if config.teaching.positions == "dataset":
             raise SpcoaError("'dataset' positions need world.source = \"dataset\"", path=where,
@@ -326,7 +348,7 @@ def with_value(config: Config, dotted: str, value, where=None) -> Config:
     checked = _check_value(dotted, value, _default_of(dotted, where), where)
     section, _, key = dotted.partition(".")
     updated = dataclasses.replace(getattr(config, section), **{key: checked})
-    return _check_dataset(dataclasses.replace(config, **{section: updated}), where)
+    return _check_together(dataclasses.replace(config, **{section: updated}), where)
 
 
 def to_dict(config: Config) -> dict:

@@ -14,42 +14,73 @@ from spcoa_jax.concepts.online import OnlineSettings, learn_online, posterior_lo
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.learning import names_from
 from spcoa_jax.experiments.teaching import Teaching, ari_against
-from spcoa_jax.speech.corpus import TRANSCRIPTS, heard_corpus
+from spcoa_jax.speech.corpus import TRANSCRIPTS, heard_corpus, simulated_lattices
+from spcoa_jax.speech.lattice import best_path
+from spcoa_jax.speech.online_segment import OnlineSegmenter
+from spcoa_jax.speech.par import par_batch
+from spcoa_jax.speech.syllables import sentence_to_words
 
 ONLINE_JSON = "online.json"
 """What ``spcoa learn --online --out DIR`` writes: the command's JSON (``spcoa plot DIR``)."""
-SPEECH = (TRANSCRIPTS,)
-"""The words the online learner takes: an utterance's words must be known when it is heard
-(segmenting lattices online, given the words so far, is not built: docs/log.md)."""
+SPEECH = (TRANSCRIPTS, "lattice")
+"""The words the online learner takes: transcripts, or lattices segmented online (each
+utterance when heard, the last ``lag`` re-segmented: :mod:`~spcoa_jax.speech.online_segment`);
+segmenting every utterance at once (nbest1, bos over a whole corpus) is not online."""
+
+
+def _heard(key, teaching: Teaching, speech: str, lattices, settings: OnlineSettings,
+           syllable_features: bool):
+    """(words for :func:`learn_online`, the vocabulary, the segmenter or None, each utterance's
+    syllable features or None)."""
+    if speech == TRANSCRIPTS:
+        corpus = heard_corpus(key, teaching.sentences, speech, lattices=lattices)
+        return corpus.O, corpus.vocab, None, None
+    k_rec, k_seg = jax.random.split(key)
+    if lattices is None:
+        lattices = simulated_lattices(k_rec, teaching.sentences)
+    seg = OnlineSegmenter(k_seg, lattices, lag=settings.lag, sweeps=settings.segment_sweeps)
+    features = [best_path(lat) for lat in lattices] if syllable_features else None
+    return seg.hear, seg.vocab, seg, features
 
 
 def online_seeds(teaching_of: Callable[[int], Teaching], seeds: int, hyper: Hyper,
                  settings: OnlineSettings, *, seed_offset: int = 0,
-                 speech: str = TRANSCRIPTS) -> tuple[dict, dict]:
+                 speech: str = TRANSCRIPTS, lattices=None,
+                 syllable_features: bool = True) -> tuple[dict, dict]:
     """Seed s = seed_offset .. seed_offset + seeds − 1 learned online from ``teaching_of(s)``
-    (key(s): a seed's numbers depend on s alone). Returns the per-seed scores (``ARI_C``,
-    ``ARI_i`` where the teaching has labels, ``concepts_used``, ``seconds``) and, for the first
+    (key(s): a seed's numbers depend on s alone), its words ``speech`` hears (of ``lattices``,
+    the utterances' real recognition, where given; else the simulated recognizer's; with
+    ``syllable_features``, lattice words come with their best path's syllables). Returns
+    the per-seed scores (``ARI_C``, ``ARI_i`` where the teaching has labels,
+    ``PAR_sentence`` of segmented words, ``concepts_used``, ``seconds``) and, for the first
     seed, ``per_step`` (lists a step: ``seconds``, ``concepts``, ``ARI_C`` with labels) and
     ``names``."""
     if speech not in SPEECH:
-        raise SpcoaError(f"--online learns from transcribed words; {speech!r} words come from "
-                         "segmenting every utterance at once, which is not online", key="words")
-    scores: dict[str, list] = {"ARI_C": [], "ARI_i": [], "concepts_used": [], "seconds": []}
+        raise SpcoaError(f"--online learns from transcribed words or lattices segmented online; "
+                         f"{speech!r} words come from segmenting every utterance at once, which "
+                         "is not online", key="words")
+    scores: dict[str, list] = {"ARI_C": [], "ARI_i": [], "PAR_sentence": [],
+                               "concepts_used": [], "seconds": []}
     first = None
     for seed in range(seed_offset, seed_offset + seeds):
         teaching = teaching_of(seed)
         k_words, key = jax.random.split(jax.random.key(seed))
-        corpus = heard_corpus(k_words, teaching.sentences, speech)
-        r = learn_online(key, teaching.x, corpus.O, hyper, settings)
+        words, vocab, seg, features = _heard(k_words, teaching, speech, lattices, settings,
+                                             syllable_features)
+        r = learn_online(key, teaching.x, words, hyper, settings, syllables=features)
         if teaching.labels is not None:
             scores["ARI_C"].append(ari_against(r.C, teaching.labels, hyper.L))
             scores["ARI_i"].append(ari_against(r.i, teaching.spots, hyper.K))
+        if seg is not None and all(teaching.sentences):  # transcripts to score against
+            reference = [sentence_to_words(x) for x in teaching.sentences]
+            scores["PAR_sentence"].append(float(par_batch(reference, seg.words).mean()))
         scores["concepts_used"].append(concepts_used(r.C, hyper.L))
         scores["seconds"].append(float(np.sum(r.seconds)))
         if first is None:
             stats = jax.tree.map(lambda a: a[r.best], r.particles.stats)
             beta0 = r.particles.h[r.best, 0]
-            names = names_from(posterior_log_W(stats, beta0), r.C, corpus.O, corpus.vocab,
+            V = r.O.shape[1]
+            names = names_from(posterior_log_W(stats, beta0, V), r.C, r.O, tuple(vocab),
                                hyper.L)
             # a concept whose every token went to its template has no word of its own to say
             names = {l: v for l, v in names.items() if float(stats.n_lw[l]) > 0}

@@ -25,6 +25,7 @@ import numpy as np
 
 from spcoa_jax.concepts.fit import FitResult, ModelSpec, fit, selected_state
 from spcoa_jax.concepts.hyper import ABSENT_LOG_W, Hyper, Theta
+from spcoa_jax.concepts.online import GRIDS, OnlineSettings, learn_online, particle_theta
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.config import MODELS, Config, dataset_folder
 from spcoa_jax.experiments.hearing import FIT, LOCALIZE, SMOOTH, WORLD, Heard
@@ -56,6 +57,7 @@ from spcoa_jax.localize.run import localize, test_run_config, test_run_start
 from spcoa_jax.robot.grid import OccupancyGrid
 from spcoa_jax.rows import row_width, run_rows
 from spcoa_jax.speech.lattice_folder import read_lattice_folder
+from spcoa_jax.speech.online_segment import known_words
 from spcoa_jax.speech.segment import METHODS
 from spcoa_jax.speech.syllables import sentence_to_words
 from spcoa_jax.world.scenario import make_test_trial, make_trial
@@ -226,29 +228,59 @@ def teaching_positions(config: Config, trials: list[int], inputs: list[TrialInpu
 
 def learn(config: Config, key, x, inp: TrialInput, heard: Heard, method: str,
           model: str) -> Learned:
-    """Gibbs for one condition: SpCoA on (x, O) or the DPM on O alone; ARI of C and i against
-    the labels and places, and for SpCoA the PAR of the name it says at each place."""
+    """One condition learned: SpCoA on (x, O) by Gibbs (or online, ``learning.online``) or the
+    DPM on O alone; ARI of C and i against the labels and places, and for SpCoA the PAR of the
+    name it says at each place."""
     start = time.perf_counter()
     g, spec = config.gibbs, spec_of(config, model)
     k = jax.random.fold_in(jax.random.fold_in(key, FIT),
                            METHODS.index(method) * len(MODELS) + MODELS.index(model))
     O = np.asarray(heard.segmentation.O, np.float32)
-    r = fit(k, x, O, spec, chains=g.chains, iterations=g.iterations, anneal=g.anneal,
-            select=g.select)
-    s = selected_state(r)
+    if config.learning.online and model == "spcoa":
+        r, weights = None, np.ones(O.shape[1], np.float32)
+        theta, C, i = learned_online(config, k, x, heard, spec.hyper)
+    else:
+        r = fit(k, x, O, spec, chains=g.chains, iterations=g.iterations, anneal=g.anneal,
+                select=g.select)
+        s = selected_state(r)
+        theta, C, i, weights = s.theta, s.C, s.i, np.asarray(r.word_weights)
     t = inp.teaching
-    metrics = {"ARI_C": ari_against(s.C, t.labels, spec.hyper.L),
+    metrics = {"ARI_C": ari_against(C, t.labels, spec.hyper.L),
                "PAR_sentence": heard.par_sentence}
-    theta = s.theta  # log W cut back to the discovered words by fit
+    # theta: log W over the discovered words (fit cuts it back to them)
     if spec.positions:  # the DPM has no position distributions, hence no i_t and no names
-        metrics["ARI_i"] = ari_against(s.i, t.spots, spec.hyper.K)
+        metrics["ARI_i"] = ari_against(i, t.spots, spec.hyper.K)
         metrics["PAR_name"] = float(np.mean(place_name_par(
             words_only(theta, heard.n_words), t._replace(x=np.asarray(x)), heard.word_syllables)))
-    names = (names_of(theta, s.C, O, heard.segmentation.vocab, spec.hyper.L)
+    names = (names_of(theta, C, O, heard.segmentation.vocab, spec.hyper.L)
              if spec.positions else None)
-    return Learned(r, theta, np.asarray(s.C), np.asarray(s.i),
-                   np.asarray(r.word_weights), metrics,
+    return Learned(r, theta, np.asarray(C), np.asarray(i), weights, metrics,
                    heard.seconds + time.perf_counter() - start, names)
+
+
+def learned_online(config: Config, key, x, heard: Heard, hyper: Hyper) -> tuple[Theta,
+                                                                              np.ndarray,
+                                                                              np.ndarray]:
+    """SpCoA learned online (``learning.*``): the events in teaching order, each with the words
+    known by then (the vocabulary is in order of first use) and its syllable features; the
+    selected particle's Θ (drawn given its indices, over the heard columns) and C, i."""
+    lc = config.learning
+    grids = GRIDS if config.gibbs.hyper_prior else (None, None, None)
+    settings = OnlineSettings(lc.particles, lc.lag, lc.sweeps, grids=grids,
+                              segment_sweeps=lc.segment_sweeps)
+    O = np.asarray(heard.segmentation.O)
+    words, features = O[:, :heard.n_words], O[:, heard.n_words:]
+    ids = np.array([heard.word_syllables[j][0] for j in range(heard.n_words, O.shape[1])],
+                   np.int32)
+    syllables = ([np.repeat(ids, f.astype(int)) for f in features] if ids.size else None)
+    known = np.maximum(known_words(words), 1)
+    r = learn_online(key, x, lambda t: words[t, :known[t]], hyper, settings,
+                     syllables=syllables)
+    best = jax.tree.map(lambda a: a[r.best], r.particles.stats)
+    centre = np.asarray(x, np.float32)[0]  # the frame of the particles' position sums
+    theta = particle_theta(jax.random.fold_in(key, len(x)), best, r.particles.h[r.best],
+                           hyper, heard.n_words, centre, ids)
+    return theta, r.C, r.i
 
 
 def padded_theta(config: Config, theta: Theta, where: str) -> Theta:

@@ -63,6 +63,12 @@ def transcript_corpus(sentences) -> Corpus:
     return Corpus(O, tuple(vocab), [tuple(kana_to_syllables(w)) for w in vocab])
 
 
+def simulated_lattices(key, sentences) -> list:
+    """The default simulated recognizer's lattices of the sentences (spaced kana)."""
+    spoken = [[s for w in sentence_to_words(x) for s in w] for x in sentences]
+    return recognize(key, spoken).lattices
+
+
 def heard_corpus(key, sentences, words: str = TRANSCRIPTS, iterations: int = 100,
                  lattices=None, syllable_features: bool = False) -> Corpus:
     """The sentences as ``words`` hears them: :data:`TRANSCRIPTS`, or lattices segmented by
@@ -78,8 +84,7 @@ def heard_corpus(key, sentences, words: str = TRANSCRIPTS, iterations: int = 100
         return transcript_corpus(sentences)
     k_rec, k_seg = jax.random.split(key)
     if lattices is None:
-        spoken = [[s for w in sentence_to_words(x) for s in w] for x in sentences]
-        lattices = recognize(k_rec, spoken).lattices
+        lattices = simulated_lattices(k_rec, sentences)
     seg = segment(k_seg, lattices, method=words, iterations=iterations)
     corpus = Corpus(np.asarray(seg.O, np.float32), tuple(seg.vocab),
                     [tuple(romaji_to_syllables(v)) for v in seg.vocab])
