@@ -59,10 +59,11 @@ from spcoa_jax.concepts.hyper import (
 from spcoa_jax.concepts.hyperprior import BETA_BG_GRID, HyperPrior
 from spcoa_jax.concepts.switch import background_given_counts
 from spcoa_jax.errors import SpcoaError
+from spcoa_jax.speech.online_segment import SWEEPS as SEGMENT_SWEEPS
 from spcoa_jax.speech.syllables import S as SYLLABLES
 
 WORD_MODELS = ("templates", "all")
-PARTICLES, LAG, SWEEPS, ESS, SEGMENT_SWEEPS = 100, 10, 2, 0.5, 10
+PARTICLES, LAG, SWEEPS, ESS = 100, 10, 2, 0.5
 """The defaults of :class:`OnlineSettings` (chosen on development data: docs/log.md)."""
 ONLINE_HYPER = Hyper()
 """The online learner's hyper-parameters (β0, V0 and β_bg where :data:`GRIDS` gives no grid)."""

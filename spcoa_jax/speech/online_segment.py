@@ -30,12 +30,16 @@ from spcoa_jax.speech.npylm import WordModel
 from spcoa_jax.speech.segment import Segmentation, best_words, sample_words, segmentation_of
 from spcoa_jax.speech.syllables import syllables_to_romaji
 
+SWEEPS = 10
+"""Sweeps over the lag a step (the 30 real albert-B lattices: PAR 0.760 at 2 and 5, 0.772 at 10
+and 20; docs/log.md)."""
+
 
 class OnlineSegmenter:
     """latticelm over a stream of lattices (:meth:`hear` them in order). ``vocab`` grows in
     order of first use: the columns of the counts :meth:`hear` returns."""
 
-    def __init__(self, key, lattices: Sequence[Lattice], *, lag: int = 10, sweeps: int = 2,
+    def __init__(self, key, lattices: Sequence[Lattice], *, lag: int = 10, sweeps: int = SWEEPS,
                  amw: float = 1.0, max_word: int = 8, beam: float = 6.0):
         self.rng = host_rng(jax.random.bits(key, (4,), jnp.uint32))
         self.cands, self.types = candidates(list(lattices), max_word, beam)
@@ -91,7 +95,7 @@ class OnlineSegmenter:
 
 
 def segment_online(key, lattices: Sequence[Lattice], *, lag: int = 10,
-                   sweeps: int = 10) -> Segmentation:
+                   sweeps: int = SWEEPS) -> Segmentation:
     """Every utterance heard in turn (:meth:`OnlineSegmenter.hear`): its words as heard. The
     vocabulary is in order of first use, so utterance t's words are among the first words
     known after it (``known_words``), as a learner beside the segmenter saw them."""
