@@ -27,13 +27,20 @@ X = np.array([[0.0, 0.1], [0.2, -0.1], [1.2, 1.0], [0.9, 1.3]], np.float32)
 O = np.array([[1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 1.0, 1.0]], np.float32)
 
 
-def _stats(ev, V, hyper, C, i, g, s):
-    """The counts of events with indices C, i, g and switches s [N, T] (C = −1: unheard)."""
+# each event's position as a cloud of two poses, unequally weighted (position uncertainty)
+CLOUD = (X[:, None, :] + np.array([[0.0, 0.0], [0.6, -0.4]], np.float32),
+         np.array([[0.7, 0.3], [0.5, 0.5], [0.2, 0.8], [0.6, 0.4]]))
+
+
+def _stats(ev, V, hyper, C, i, g, s, m=None):
+    """The counts of events with indices C, i, g, switches s [N, T] and poses m (default: the
+    first) (C = −1: unheard)."""
     p = online.empty_particles(jax.random.key(0), 1, ev, V, hyper, FIXED)
     st = jax.tree.map(lambda a: a[0], p.stats)
+    m = jnp.zeros(len(C), jnp.int32) if m is None else m
     for t in range(len(C)):
         st = online._add(st, ev.event(t), C[t], i[t], g[t],
-                         jnp.asarray(s[t], jnp.float32), 1.0)
+                         jnp.asarray(s[t], jnp.float32), m[t], 1.0)
     return st
 
 
@@ -69,17 +76,19 @@ def test_joint_is_the_batch_template_models_joint():
 SYLLABLES = [[3, 5], [3], [5, 5, 7], [3, 7]]  # features of the 4 events (a repeat in one)
 
 
-@pytest.mark.parametrize("syllables", [None, SYLLABLES])
-def test_conditional_is_the_ratio_of_joints(syllables):
-    """log_conditional's joint over (C, g, pattern) plus its spot term is, for every value of
-    event t's indices, the joint with t at that value minus the joint without t (one constant
-    over the values)."""
-    ev, V = online.events(X, O, syllables), O.shape[1]
+@pytest.mark.parametrize("syllables,clouds", [(None, None), (SYLLABLES, None), (None, CLOUD)])
+def test_conditional_is_the_ratio_of_joints(syllables, clouds):
+    """log_conditional's joint over (C, g, pattern) plus its pose-and-spot term is, for every
+    value of event t's indices, the joint with t at that value minus the joint without t (one
+    constant over the values)."""
+    ev, V = online.events(X, O, syllables, clouds), O.shape[1]
     rng = np.random.default_rng(1)
     C, i, g, s = _random_state(rng, ev, TINY, 3)
     C, i, g = (np.append(a, online.UNSEEN) for a in (C, i, g))
     s = np.vstack([s, np.zeros((1, s.shape[1]))])
-    rest = _stats(ev, V, TINY, C, i, g, s)
+    M = ev.x.shape[1]
+    m = np.append(rng.integers(0, M, 3), 0)
+    rest = _stats(ev, V, TINY, C, i, g, s, m)
     pats = online.word_patterns(ev.tokens.shape[1], "templates")
     cond = online.log_conditional(rest, ev, 3, TINY, V, pats)
     joint, spots = cond.joint, cond.spots
@@ -87,15 +96,15 @@ def test_conditional_is_the_ratio_of_joints(syllables):
         float(jax.nn.logsumexp(joint[jnp.isfinite(joint)])), abs=1e-4)
     base = float(online.log_joint(rest, TINY, V, ev.centre))
     gaps = []
-    for l, k, gg, p in itertools.product(range(TINY.L), range(TINY.K), range(TINY.G),
-                                         range(pats.shape[0])):
+    for l, k, gg, p, mm in itertools.product(range(TINY.L), range(TINY.K), range(TINY.G),
+                                             range(pats.shape[0]), range(M)):
         if not np.isfinite(joint[l, gg, p]):
             assert np.any(np.asarray(pats[p]) * (1 - np.asarray(ev.mask[3])))
             continue
-        full = online._add(rest, ev.event(3), l, k, gg, pats[p], 1.0)
+        full = online._add(rest, ev.event(3), l, k, gg, pats[p], mm, 1.0)
         gaps.append(float(online.log_joint(full, TINY, V, ev.centre)) - base
-                    - float(joint[l, gg, p] + spots[k, l]))
-    assert len(gaps) == TINY.L * TINY.K * TINY.G * 4 and np.ptp(gaps) < 1e-3
+                    - float(joint[l, gg, p] + spots[mm, k, l]))
+    assert len(gaps) == TINY.L * TINY.K * TINY.G * 4 * M and np.ptp(gaps) < 1e-3
 
 
 # the enumerable problems: 3 events of one token each
@@ -103,34 +112,40 @@ X3 = X[:3]
 O3 = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.float32)
 
 
-def _posterior(hyper, words, beta0_grid=None, syllables=None):
-    """{(C, i, g canonical, switches[, β0]): p} over every state of the 3 events (and every β0
-    of ``beta0_grid``, uniform a priori), the joints of all states in one vmapped call."""
-    ev, V = online.events(X3, O3, syllables), O3.shape[1]
+def _cloud3(clouds):
+    return None if clouds is None else (clouds[0][:3], clouds[1][:3])
+
+
+def _posterior(hyper, words, beta0_grid=None, syllables=None, clouds=None):
+    """{(C, i, g canonical, switches, poses[, β0]): p} over every state of the 3 events (and
+    every β0 of ``beta0_grid``, uniform a priori), the joints of all states in one vmapped
+    call."""
+    ev, V = online.events(X3, O3, syllables, _cloud3(clouds)), O3.shape[1]
     switch_values = [(1.0,)] if words == "all" else [(0.0,), (1.0,)]
     states = list(itertools.product(
         itertools.product(range(hyper.L), repeat=3), itertools.product(range(hyper.K), repeat=3),
         itertools.product(range(hyper.G), repeat=3), itertools.product(switch_values, repeat=3),
-        beta0_grid or (hyper.beta0,)))
-    C, i, g, s, b = (jnp.asarray(np.array([st[j] for st in states])) for j in range(5))
+        itertools.product(range(ev.x.shape[1]), repeat=3), beta0_grid or (hyper.beta0,)))
+    C, i, g, s, m, b = (jnp.asarray(np.array([st[j] for st in states])) for j in range(6))
 
     @jax.jit
     @jax.vmap
-    def joint(C, i, g, s, b):
-        st = _stats(ev, V, hyper, C, i, g, s)
+    def joint(C, i, g, s, m, b):
+        st = _stats(ev, V, hyper, C, i, g, s, m)
         return online.log_joint(st, hyper._replace(beta0=b), V, ev.centre)
 
-    lj = np.asarray(joint(C, i, g, s.astype(jnp.float32), b.astype(jnp.float32)), np.float64)
+    lj = np.asarray(joint(C, i, g, s.astype(jnp.float32), m, b.astype(jnp.float32)), np.float64)
     exact = {}
     for state, v in zip(states, lj):
-        key = _key(*state[:4]) + (() if beta0_grid is None else (state[4],))
+        key = _key(*state[:5]) + (() if beta0_grid is None else (state[5],))
         exact[key] = np.logaddexp(exact.get(key, -np.inf), v)
     total = np.logaddexp.reduce(list(exact.values()))
     return {k: float(np.exp(v - total)) for k, v in exact.items()}
 
 
-def _key(C, i, g, s):
-    return (canonical(C), canonical(i), canonical(g), tuple(float(v[0]) for v in s))
+def _key(C, i, g, s, m):
+    return (canonical(C), canonical(i), canonical(g), tuple(float(v[0]) for v in s),
+            tuple(int(v) for v in m))
 
 
 def _chisquare(observed: dict, exact: dict, n: int) -> float:
@@ -150,35 +165,43 @@ def _chisquare(observed: dict, exact: dict, n: int) -> float:
 BETA0_GRID = (0.2, 2.0)
 
 
-@pytest.mark.parametrize("words,hyper,grid,syllables", [
-    ("templates", TINY._replace(K=1), None, None),   # concepts, templates and switches
-    ("all", TINY._replace(G=1), None, None),         # concepts and positions, the paper's words
-    ("all", TINY._replace(G=1, K=1), BETA0_GRID, None),  # concepts and β0 on its hyper-prior
-    ("templates", TINY._replace(K=1), None, [[2, 4], [4], [2, 2]]),  # and syllable features
+@pytest.mark.parametrize("words,hyper,grid,syllables,clouds", [
+    ("templates", TINY._replace(K=1), None, None, None),  # concepts, templates and switches
+    ("all", TINY._replace(G=1), None, None, None),    # concepts and positions, the paper's words
+    ("all", TINY._replace(G=1, K=1), BETA0_GRID, None, None),  # and β0 on its hyper-prior
+    ("templates", TINY._replace(K=1), None, [[2, 4], [4], [2, 2]], None),  # syllable features
+    ("all", TINY._replace(G=1), None, None, CLOUD),   # positions as clouds of two poses
 ])
-def test_particles_match_the_enumerated_posterior(words, hyper, grid, syllables):
+def test_particles_match_the_enumerated_posterior(words, hyper, grid, syllables, clouds):
     """With the lag covering every event and many sweeps, the particles after the last event
-    are draws from the exact posterior (chi-square), β0 among them where it has a grid; the
-    posterior of other word priors is rejected, so the test has power."""
+    are draws from the exact posterior (chi-square), β0 among them where it has a grid, the
+    poses among them where positions are clouds; the posterior of other word priors is
+    rejected, so the test has power."""
     R = 3000
     settings = online.OnlineSettings(particles=R, lag=3, sweeps=12, ess=1.01, words=words,
                                      grids=(grid, None, None))
-    r = online.learn_online(jax.random.key(3), X3, O3, hyper, settings, syllables=syllables)
+    r = online.learn_online(jax.random.key(3), X3, O3, hyper, settings, syllables=syllables,
+                            clouds=_cloud3(clouds))
     p = r.particles
     assert np.allclose(np.asarray(p.log_w), -np.log(R))      # resampled at every step
     observed = {}
-    for C, i, g, s, h in zip(*(np.asarray(a) for a in (p.C, p.i, p.g, p.s, p.h))):
-        key = _key(C, i, g, s) + (() if grid is None else (min(grid, key=lambda b: abs(b - h[0])),))
+    for C, i, g, s, m, h in zip(*(np.asarray(a) for a in (p.C, p.i, p.g, p.s, p.m, p.h))):
+        key = _key(C, i, g, s, m) + (() if grid is None else
+                                     (min(grid, key=lambda b: abs(b - h[0])),))
         observed[key] = observed.get(key, 0) + 1
-    exact = _posterior(hyper, words, grid, syllables)
+    exact = _posterior(hyper, words, grid, syllables, clouds)
     assert set(observed) <= set(exact)
     assert _chisquare(observed, exact, R) > 1e-3
     if grid is None:
         other = _posterior(hyper._replace(beta0=3.0, beta_bg=3.0,
-                                          V0=((2.0, 0.0), (0.0, 2.0))), words, None, syllables)
+                                          V0=((2.0, 0.0), (0.0, 2.0))), words, None, syllables,
+                           clouds)
     else:   # the exact posterior with the two values of β0 swapped
         other = {k[:-1] + (grid[1 - grid.index(k[-1])],): v for k, v in exact.items()}
     assert _chisquare(observed, other, R) < 1e-6
+    if clouds is not None:  # the poses' weights count: the posterior with them swapped is not it
+        swapped = _posterior(hyper, words, grid, syllables, (clouds[0], clouds[1][:, ::-1]))
+        assert _chisquare(observed, swapped, R) < 1e-6
 
 
 def test_one_particle_without_rejuvenation_draws_each_event_once():
@@ -198,7 +221,7 @@ def test_one_particle_without_rejuvenation_draws_each_event_once():
     start = jax.tree.map(lambda a: a, p)
     start = start._replace(C=start.C.at[0, 3].set(online.UNSEEN))
     rest = online._add(jax.tree.map(lambda a: a[0], p.stats), ev.event(3), p.C[0, 3],
-                       p.i[0, 3], p.g[0, 3], p.s[0, 3], -1.0)
+                       p.i[0, 3], p.g[0, 3], p.s[0, 3], p.m[0, 3], -1.0)
     start = start._replace(stats=jax.tree.map(lambda a: a[None], rest))
     keys = jax.random.split(jax.random.key(9), 4000)
     draws = jax.vmap(lambda k: online.online_step(k, start, ev, 3, hyper=TINY,
@@ -206,7 +229,7 @@ def test_one_particle_without_rejuvenation_draws_each_event_once():
     pats = online.word_patterns(ev.tokens.shape[1], "templates")
     cond = online.log_conditional(rest, ev, 3, TINY, V, pats)
     joint, spots = cond.joint, cond.spots
-    full = np.asarray(joint)[:, None] + np.asarray(spots).T[:, :, None, None]   # [L, K, G, P]
+    full = np.asarray(joint)[:, None] + np.asarray(spots)[0].T[:, :, None, None]  # [L, K, G, P]
     prob = np.exp(full - np.logaddexp.reduce(full[np.isfinite(full)]))
     pat_index = {tuple(np.asarray(q)): j for j, q in enumerate(pats)}
     observed = {}
@@ -361,3 +384,59 @@ def test_particle_theta_draws_the_posterior_of_its_counts():
                                      err_msg=name)
         assert np.max(np.abs(mean - prior) / (se + 1e-7)) > 20, name
     assert np.all(np.asarray(th.log_W0)[:, V:] <= online.ABSENT_LOG_W)
+
+
+def _clouded_rooms():
+    """The two rooms' 16 events, each position a cloud of two equally weighted poses: the
+    true one and one 8 m away in a random direction (a localizer torn between two places)."""
+    labels = np.array([0, 0, 1, 1, 0, 1, 0, 1] * 2)
+    rng = np.random.default_rng(0)
+    truth = np.array([[0.0, 0.0], [6.0, 5.0]])[labels] + rng.normal(0, 0.2, (16, 2))
+    angle = rng.uniform(0, 2 * np.pi, 16)
+    far = truth + 8.0 * np.stack([np.cos(angle), np.sin(angle)], 1)
+    return labels, np.stack([truth, far], 1).astype(np.float32)
+
+
+def test_clouds_of_poses_recover_what_their_means_lose():
+    """Position uncertainty: learning from each event's cloud finds both rooms and picks every
+    event's true pose (m = 0), where the clouds' means (4 m off, at random) lose the rooms."""
+    from spcoa_jax.experiments.teaching import ari_against
+
+    labels, points = _clouded_rooms()
+    O = np.zeros((16, 4), np.float32)
+    O[np.arange(16), labels] = 1.0           # the room's name
+    O[np.arange(16), 2 + np.arange(16) % 2] = 1.0  # and one of two phrase words
+    settings = online.OnlineSettings(particles=30)
+    mean = points.mean(1)
+    clouded = online.learn_online(jax.random.key(0), mean, O, settings=settings,
+                                  clouds=(points, None))
+    assert ari_against(clouded.i, labels, 50) == 1.0 and np.all(clouded.m == 0)
+    plain = online.learn_online(jax.random.key(0), mean, O, settings=settings)
+    assert ari_against(plain.i, labels, 50) < 0.5
+
+
+def test_learn_online_reads_clouds(tmp_path, capsys):
+    """``spcoa learn --online --clouds F.npz``: the two rooms' events as clouds (their means as
+    the positions) are learned as their true poses (ARI_i 1); clouds of another count, in
+    centimetres, or without --online are refused, naming what was expected."""
+    import json
+
+    from spcoa_jax.cli import main
+
+    files = _two_rooms(tmp_path)
+    labels, points = _clouded_rooms()
+    mean = points.mean(1)
+    (tmp_path / "p.txt").write_text("".join(f"{a:.4f} {b:.4f}\n" for a, b in mean))
+    np.savez(tmp_path / "c.npz", points=points, weights=np.full((16, 2), 0.5))
+    args = ["learn", *files, "--online", "--seeds", "1", "--particles", "30"]
+    assert main([*args, "--clouds", str(tmp_path / "c.npz"), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["per_seed"]["ARI_i"] == [1.0] and result["clouds"]["poses"] == 2
+    for name, bad, what in [("n.npz", points[:15], "expected clouds of shape [16 events"),
+                            ("cm.npz", points * 100.0, "expected the poses in metres")]:
+        np.savez(tmp_path / name, points=bad)
+        assert main([*args, "--clouds", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert name in err and what in err
+    assert main(["learn", *files, "--clouds", str(tmp_path / "c.npz")]) == 2
+    assert "add --online" in capsys.readouterr().err

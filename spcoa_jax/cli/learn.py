@@ -28,7 +28,7 @@ from spcoa_jax.experiments.learning import (
     model_spec,
     top_words,
 )
-from spcoa_jax.experiments.online import ONLINE_JSON, online_seeds, step_seconds
+from spcoa_jax.experiments.online import ONLINE_JSON, online_seeds, read_clouds, step_seconds
 from spcoa_jax.experiments.results import mean_std
 from spcoa_jax.experiments.teaching import dataset_teaching, world_teaching
 from spcoa_jax.speech.corpus import TRANSCRIPTS
@@ -109,6 +109,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--segment-sweeps", type=int, default=OnlineSettings().segment_sweeps,
                         help="--online --words lattice: the segmenter's sweeps over the lag a "
                              "step")
+    parser.add_argument("--clouds", metavar="NPZ",
+                        help="--online: each teaching event's position as a cloud of poses "
+                             "(points [N, M, 2] in metres and optional weights [N, M]: the "
+                             "localizer's particles at the teaching times), not a point")
 
 
 def _teaching(args):
@@ -147,6 +151,9 @@ def main(args: argparse.Namespace) -> int:
         args.syllable_features = (Learning if args.online else Speech)().syllable_features
     if args.online:
         return _online(args, teaching_of, report, lattices)
+    if args.clouds is not None:
+        raise SpcoaError("clouds of poses are read by the online learner: add --online",
+                         key="clouds")
     baseline = (kmeans_report(teaching_of, args.seeds, args.seed_offset)
                 if args.baseline == "kmeans" else None)
     spec = model_spec(args.model, Hyper(), words=args.word_selection, sampler=args.sampler,
@@ -202,15 +209,23 @@ def _online(args, teaching_of, report, lattices) -> int:
                              key=name)
     settings = OnlineSettings(args.particles, args.lag, args.rejuvenate,
                               segment_sweeps=args.segment_sweeps)
+    if args.clouds is not None and args.world is not None:
+        raise SpcoaError("a built-in world's positions change with the seed: --clouds goes "
+                         "with --data or --positions", key="clouds")
+    clouds = (None if args.clouds is None else
+              read_clouds(args.clouds, teaching_of(args.seed_offset).x))
     scores, first = online_seeds(teaching_of, args.seeds, ONLINE_HYPER, settings,
                                  seed_offset=args.seed_offset, speech=args.words,
-                                 lattices=lattices, syllable_features=args.syllable_features)
+                                 lattices=lattices, syllable_features=args.syllable_features,
+                                 clouds=clouds)
     result = {"model": "online", "words": args.words, "seeds": args.seeds,
               "seed_offset": args.seed_offset,
               "data": args.data or args.positions or f"world:{args.world}", **report,
               "particles": settings.particles, "lag": settings.lag,
               "rejuvenate": settings.sweeps, "ess": settings.ess, "word_model": settings.words,
               **({"lattice_folder": str(args.lattices)} if lattices is not None else {}),
+              **({"clouds": {"file": str(args.clouds), "poses": int(clouds[0].shape[1])}}
+                 if clouds is not None else {}),
               **({"segment_sweeps": settings.segment_sweeps,
                   "syllable_features": args.syllable_features} if args.words == "lattice"
                  else {}),

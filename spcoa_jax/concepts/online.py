@@ -32,6 +32,12 @@ the Dirichlets' dimension, is then the number of words known at the step (traced
 tables are widened, doubling, when the words outgrow them. ``words="all"`` keeps only
 the all-concept pattern: the paper's word model. A step reports the particle of the highest
 collapsed joint (:func:`log_joint`), as batch selection picks a chain.
+
+Position uncertainty: an event's position may be a cloud of M weighted poses (the localizer's
+particles at the teaching time) instead of a point. The pose is then one more index of the
+event, m_t, with prior q_tm (the cloud's weights), drawn jointly with i_t:
+p(m, i = k | C = l, ·) ∝ q_m (n_lk + α/K) p(x_m | x of k), as SpCoSLAM gives each particle a
+pose of its own. A point is a cloud of one pose.
 """
 
 from __future__ import annotations
@@ -112,6 +118,7 @@ class Stats(NamedTuple):
     sxx_k: jax.Array  # [K, D, D] Σ (x − centre)(x − centre)ᵀ
     n_sl: jax.Array   # [SYLLABLES, L] syllable features per (syllable, concept)
     n_ls: jax.Array   # [L] syllable features per concept
+    lq: jax.Array     # [] Σ log q of the poses the events are at (0 for points)
 
 
 class Particles(NamedTuple):
@@ -121,6 +128,7 @@ class Particles(NamedTuple):
     i: jax.Array      # [R, N] position distribution
     g: jax.Array      # [R, N] sentence template
     s: jax.Array      # [R, N, T] 1 where a token is a concept word
+    m: jax.Array      # [R, N] the pose of its cloud each event is at (0 for a point)
     stats: Stats
     log_w: jax.Array  # [R] normalized log weights
     h: jax.Array      # [R, 3] each particle's (β0, v, β_bg), V0 = v·I
@@ -129,7 +137,8 @@ class Particles(NamedTuple):
 class Events(NamedTuple):
     """The teaching events in their order: positions about a centre, words as tokens."""
 
-    x: jax.Array       # [N, D] x_t − centre
+    x: jax.Array       # [N, M, D] each event's poses (a cloud; M = 1: a point) − centre
+    log_q: jax.Array   # [N, M] their log weights (each event's sum to 1)
     tokens: jax.Array  # [N, T] word index of each token (0 where padded)
     mask: jax.Array    # [N, T] 1 for a real token
     centre: jax.Array  # [D] the first event's position (a fixed frame: the model is unchanged)
@@ -137,8 +146,8 @@ class Events(NamedTuple):
     syllable_mask: jax.Array  # [N, F] 1 for a real one (all 0: no features)
 
     def event(self, t):
-        """Event t's (x, tokens, mask, syllables, syllable mask)."""
-        return (self.x[t], self.tokens[t], self.mask[t], self.syllables[t],
+        """Event t's (poses, their log weights, tokens, mask, syllables, syllable mask)."""
+        return (self.x[t], self.log_q[t], self.tokens[t], self.mask[t], self.syllables[t],
                 self.syllable_mask[t])
 
 
@@ -175,15 +184,38 @@ def syllable_rows(syllables, N: int):
     return jnp.asarray(ids), jnp.asarray(mask)
 
 
-def events(x, O, syllables=None) -> Events:
-    """Events of positions x [N, D], word counts O [N, V] (integer counts: one token each) and
-    optional syllable features (N sequences of syllable ids: each utterance's best path)."""
+def poses(x, clouds=None):
+    """(poses [N, M, D] − centre, log weights [N, M], centre [D]) of positions x [N, D], or of
+    ``clouds``: (points [N, M, D], weights [N, M] or None for equal ones), each event's M
+    poses (the localizer's particles at its teaching time). The centre is x's first row."""
     x = np.asarray(x, np.float32)
+    if clouds is None:
+        return x[:, None, :] - x[0], np.zeros((len(x), 1), np.float32), x[0]
+    points, weights = clouds
+    points = np.asarray(points, np.float32)
+    if points.ndim != 3 or points.shape[0] != len(x) or points.shape[2] != x.shape[1]:
+        raise SpcoaError(f"expected clouds of shape [{len(x)} events, M poses, {x.shape[1]}], "
+                         f"got {list(points.shape)}", key="clouds")
+    weights = (np.ones(points.shape[:2]) if weights is None else np.asarray(weights, np.float64))
+    if weights.shape != points.shape[:2] or not np.all(np.isfinite(weights)) \
+            or np.any(weights <= 0) or not np.all(np.isfinite(points)):
+        raise SpcoaError(f"expected finite poses and positive weights [{len(x)}, "
+                         f"{points.shape[1]}], got weights of shape {list(weights.shape)}",
+                         key="clouds")
+    log_q = np.log(weights / weights.sum(1, keepdims=True)).astype(np.float32)
+    return points - x[0], log_q, x[0]
+
+
+def events(x, O, syllables=None, clouds=None) -> Events:
+    """Events of positions x [N, D] (or their ``clouds``: :func:`poses`), word counts O [N, V]
+    (integer counts: one token each) and optional syllable features (N sequences of syllable
+    ids: each utterance's best path)."""
     O = np.asarray(O)
     T = max(len(token_row(o, t)[0]) for t, o in enumerate(O))
     tokens, mask = map(np.stack, zip(*(token_row(o, t, T) for t, o in enumerate(O))))
-    return Events(jnp.asarray(x - x[0]), jnp.asarray(tokens), jnp.asarray(mask),
-                  jnp.asarray(x[0]), *syllable_rows(syllables, len(x)))
+    xs, log_q, centre = poses(x, clouds)
+    return Events(jnp.asarray(xs), jnp.asarray(log_q), jnp.asarray(tokens), jnp.asarray(mask),
+                  jnp.asarray(centre), *syllable_rows(syllables, len(O)))
 
 
 def empty_particles(key, R: int, ev: Events, V: int, hyper: Hyper,
@@ -192,17 +224,17 @@ def empty_particles(key, R: int, ev: Events, V: int, hyper: Hyper,
     hyper-parameter with a grid drawn from its uniform prior (the others at ``hyper``'s
     values)."""
     L, K, G = hyper.L, hyper.K, hyper.G
-    (N, T), D = ev.tokens.shape, ev.x.shape[1]
+    (N, T), D = ev.tokens.shape, ev.x.shape[2]
     z = jnp.zeros
     stats = Stats(z((R, L)), z((R, K, L)), z((R, V, L)), z((R, L)), z((R, V, G)), z((R, G)),
                   z((R, G)), z((R, 2)), z((R, K)), z((R, K, D)), z((R, K, D, D)),
-                  z((R, SYLLABLES, L)), z((R, L)))
+                  z((R, SYLLABLES, L)), z((R, L)), z((R,)))
     unseen = jnp.full((R, N), UNSEEN, jnp.int32)
     fixed = (hyper.beta0, hyper.V0[0][0], hyper.beta_bg)
     h = jnp.stack([jnp.full(R, v, jnp.float32) if grid is None else
                    jnp.asarray(grid, jnp.float32)[jax.random.randint(k, (R,), 0, len(grid))]
                    for v, grid, k in zip(fixed, grids, jax.random.split(key, 3))], axis=1)
-    return Particles(unseen, unseen, unseen, z((R, N, T)), stats,
+    return Particles(unseen, unseen, unseen, z((R, N, T)), jnp.zeros((R, N), jnp.int32), stats,
                      jnp.full(R, -np.log(R), jnp.float32), h)
 
 
@@ -217,11 +249,12 @@ def patterns(T: int) -> jax.Array:
     return jnp.asarray(list(itertools.product((0.0, 1.0), repeat=T)), jnp.float32)
 
 
-def _add(s: Stats, event, l, k, g, switch, sign) -> Stats:
-    """``s`` with one event (``Events.event``: position, tokens, syllable features) and its
-    tokens' switches at (l, k, g) added (sign 1) or removed (−1); an UNSEEN event changes
+def _add(s: Stats, event, l, k, g, switch, m, sign) -> Stats:
+    """``s`` with one event (``Events.event``: poses, tokens, syllable features) at pose m and
+    its tokens' switches at (l, k, g) added (sign 1) or removed (−1); an UNSEEN event changes
     nothing. Syllable features always count with the concept."""
-    x, tokens, mask, syl, syl_mask = event
+    xs, log_q, tokens, mask, syl, syl_mask = event
+    x = xs[m]
     w = sign * (l >= 0)
     ol = jax.nn.one_hot(l, s.n_l.shape[0], dtype=jnp.float32)
     ok = jax.nn.one_hot(k, s.n_k.shape[0], dtype=jnp.float32)
@@ -234,7 +267,8 @@ def _add(s: Stats, event, l, k, g, switch, sign) -> Stats:
                  s.n_k + w * ok, s.sx_k + w * ok[:, None] * x,
                  s.sxx_k + w * ok[:, None, None] * jnp.outer(x, x),
                  s.n_sl.at[syl].add(w * syl_mask[:, None] * ol[None, :]),
-                 s.n_ls + w * jnp.sum(syl_mask) * ol)
+                 s.n_ls + w * jnp.sum(syl_mask) * ol,
+                 s.lq + jnp.where(w != 0, w * log_q[m], 0.0))
 
 
 def _niw(s: Stats, centre) -> Counts:
@@ -279,7 +313,7 @@ class Conditional(NamedTuple):
     concept: jax.Array   # [P, L] log p(C = l, its words under p, x | ·), i_t summed out
     template: jax.Array  # [P, G] log p(g, its words under p | ·)
     pattern: jax.Array   # [P] log p(p, x, O | ·), C and g summed out (−inf: not a pattern)
-    spots: jax.Array     # [K, L] log p(i = k | C = l, x, ·)
+    spots: jax.Array     # [M, K, L] log p(pose m, i = k | C = l, x, ·)
 
     @property
     def joint(self):
@@ -296,13 +330,18 @@ class Conditional(NamedTuple):
 
 def log_conditional(s: Stats, ev: Events, t, hyper: Hyper, V: int, pats) -> Conditional:
     """Event t's :class:`Conditional` given the counts ``s`` of the other events."""
-    x, tokens, mask, syl, syl_mask = ev.event(t)
+    xs, log_q, tokens, mask, syl, syl_mask = ev.event(t)
     c = _niw(s, ev.centre)
-    with_x = c._replace(n_k=c.n_k + 1.0, sx_k=c.sx_k + x, sxx_k=c.sxx_k + jnp.outer(x, x))
-    position = log_niw_evidence_per_k(with_x, hyper) - log_niw_evidence_per_k(c, hyper)
-    spots = jnp.log(s.n_kl + hyper.alpha / hyper.K) + position[:, None]            # [K, L]
+    base = log_niw_evidence_per_k(c, hyper)
+
+    def position(x):  # [K] log p(x | the events of each k)
+        with_x = c._replace(n_k=c.n_k + 1.0, sx_k=c.sx_k + x, sxx_k=c.sxx_k + jnp.outer(x, x))
+        return log_niw_evidence_per_k(with_x, hyper) - base
+
+    spots = (log_q[:, None, None] + jnp.log(s.n_kl + hyper.alpha / hyper.K)[None]
+             + jax.vmap(position)(xs)[:, :, None])                                  # [M, K, L]
     concept = (jnp.log(s.n_l + hyper.gamma / hyper.L) - jnp.log(s.n_l + hyper.alpha)
-               + jax.nn.logsumexp(spots, axis=0)                                   # [L]
+               + jax.nn.logsumexp(spots, axis=(0, 1))                               # [L]
                + _urn(s.n_sl, s.n_ls, syl, jnp.ones((1, syl.shape[0])), syl_mask,
                       hyper.beta0, SYLLABLES)[0])                                  # features
     words_c = _urn(s.n_vl, s.n_lw, tokens, pats, mask, hyper.beta0, V)             # [P, L]
@@ -322,35 +361,37 @@ def log_conditional(s: Stats, ev: Events, t, hyper: Hyper, V: int, pats) -> Cond
     pattern = (switch + jax.nn.logsumexp(by_concept, axis=1)
                + jax.nn.logsumexp(by_template, axis=1))
     return Conditional(by_concept, by_template, jnp.where(valid, pattern, -jnp.inf),
-                       spots - jax.nn.logsumexp(spots, axis=0))
+                       spots - jax.nn.logsumexp(spots, axis=(0, 1)))
 
 
 def _draw(key, s: Stats, ev: Events, t, hyper: Hyper, V: int, pats):
-    """(l, k, g, switches, log predictive) of event t drawn from its conditional: the pattern,
-    then the concept and the template given it, then the spot given the concept."""
+    """(l, k, g, switches, pose, log predictive) of event t drawn from its conditional: the
+    pattern, then the concept and the template given it, then the pose and spot given the
+    concept."""
     cond = log_conditional(s, ev, t, hyper, V, pats)
-    (P, L), G, K = cond.concept.shape, cond.template.shape[1], cond.spots.shape[0]
-    noise = gumbels(key, (P + L + G + K,))
+    (P, L), G, (M, K) = cond.concept.shape, cond.template.shape[1], cond.spots.shape[:2]
+    noise = gumbels(key, (P + L + G + M * K,))
     p = jnp.argmax(cond.pattern + noise[:P])
     l = jnp.argmax(cond.concept[p] + noise[P:P + L]).astype(jnp.int32)
     g = jnp.argmax(cond.template[p] + noise[P + L:P + L + G]).astype(jnp.int32)
-    k = jnp.argmax(cond.spots[:, l] + noise[P + L + G:]).astype(jnp.int32)
-    return l, k, g, pats[p], cond.log_predictive
+    mk = jnp.argmax(cond.spots[:, :, l].reshape(-1) + noise[P + L + G:]).astype(jnp.int32)
+    return l, mk % K, g, pats[p], mk // K, cond.log_predictive
 
 
-def _set(C, i, g, sw, t, l, k, gg, switch):
-    return C.at[t].set(l), i.at[t].set(k), g.at[t].set(gg), sw.at[t].set(switch)
+def _set(C, i, g, sw, m, t, l, k, gg, switch, pose):
+    return (C.at[t].set(l), i.at[t].set(k), g.at[t].set(gg), sw.at[t].set(switch),
+            m.at[t].set(pose))
 
 
-def _insert(key, C, i, g, sw, s: Stats, h, ev: Events, t, hyper: Hyper, V: int, pats):
-    """Event t drawn from its conditional (the optimal proposal): (C, i, g, s, stats, log
+def _insert(key, C, i, g, sw, m, s: Stats, h, ev: Events, t, hyper: Hyper, V: int, pats):
+    """Event t drawn from its conditional (the optimal proposal): (C, i, g, s, m, stats, log
     predictive)."""
-    l, k, gg, switch, log_pred = _draw(key, s, ev, t, at_values(hyper, h), V, pats)
-    s = _add(s, ev.event(t), l, k, gg, switch, 1.0)
-    return (*_set(C, i, g, sw, t, l, k, gg, switch), s, log_pred)
+    l, k, gg, switch, pose, log_pred = _draw(key, s, ev, t, at_values(hyper, h), V, pats)
+    s = _add(s, ev.event(t), l, k, gg, switch, pose, 1.0)
+    return (*_set(C, i, g, sw, m, t, l, k, gg, switch, pose), s, log_pred)
 
 
-def _rejuvenate(key, C, i, g, sw, s: Stats, h, ev: Events, t, hyper: Hyper, V: int, pats,
+def _rejuvenate(key, C, i, g, sw, m, s: Stats, h, ev: Events, t, hyper: Hyper, V: int, pats,
                 lag: int, sweeps: int):
     """``sweeps`` Gibbs sweeps over events t − lag + 1 .. t (those ≥ 0), in order: each event's
     counts removed, its indices drawn from the conditional, its counts added back."""
@@ -358,19 +399,20 @@ def _rejuvenate(key, C, i, g, sw, s: Stats, h, ev: Events, t, hyper: Hyper, V: i
     hyper = at_values(hyper, h)
 
     def _one(carry, kj):
-        C, i, g, sw, s = carry
+        C, i, g, sw, m, s = carry
         key, j = kj
         live, j = j >= 0, jnp.maximum(j, 0)
         event = ev.event(j)
-        rest = _add(s, event, C[j], i[j], g[j], sw[j], -1.0)
-        l, k, gg, switch, _ = _draw(key, rest, ev, j, hyper, V, pats)
-        l, k, gg = (jnp.where(live, a, b) for a, b in ((l, C[j]), (k, i[j]), (gg, g[j])))
+        rest = _add(s, event, C[j], i[j], g[j], sw[j], m[j], -1.0)
+        l, k, gg, switch, pose, _ = _draw(key, rest, ev, j, hyper, V, pats)
+        l, k, gg, pose = (jnp.where(live, a, b) for a, b in
+                          ((l, C[j]), (k, i[j]), (gg, g[j]), (pose, m[j])))
         switch = jnp.where(live, switch, sw[j])
-        s = _add(rest, event, l, k, gg, switch, 1.0)
-        return (*_set(C, i, g, sw, j, l, k, gg, switch), s), None
+        s = _add(rest, event, l, k, gg, switch, pose, 1.0)
+        return (*_set(C, i, g, sw, m, j, l, k, gg, switch, pose), s), None
 
     keys = jax.random.split(key, order.shape[0])
-    return jax.lax.scan(_one, (C, i, g, sw, s), (keys, order))[0]
+    return jax.lax.scan(_one, (C, i, g, sw, m, s), (keys, order))[0]
 
 
 def word_patterns(T: int, words: str) -> jax.Array:
@@ -407,8 +449,8 @@ def online_step(key, p: Particles, ev: Events, t, *, hyper: Hyper, settings: Onl
     R = p.C.shape[0]
     pats = word_patterns(ev.tokens.shape[1], settings.words)
     keys = jax.random.split(jax.random.fold_in(key, INSERT), R)
-    *idx, s, log_pred = jax.vmap(_insert, in_axes=(0,) * 7 + (None,) * 5)(
-        keys, p.C, p.i, p.g, p.s, p.stats, p.h, ev, t, hyper, V, pats)
+    *idx, s, log_pred = jax.vmap(_insert, in_axes=(0,) * 8 + (None,) * 5)(
+        keys, p.C, p.i, p.g, p.s, p.m, p.stats, p.h, ev, t, hyper, V, pats)
     log_w = p.log_w + log_pred
     log_w = log_w - jax.nn.logsumexp(log_w)
     resample = 1.0 / jnp.sum(jnp.exp(2.0 * log_w)) < settings.ess * R
@@ -418,7 +460,7 @@ def online_step(key, p: Particles, ev: Events, t, *, hyper: Hyper, settings: Onl
     log_w = jnp.where(resample, -jnp.log(jnp.float32(R)), log_w)
     if settings.lag and settings.sweeps:
         keys = jax.random.split(jax.random.fold_in(key, REJUVENATE), R)
-        *idx, s = jax.vmap(_rejuvenate, in_axes=(0,) * 7 + (None,) * 7)(
+        *idx, s = jax.vmap(_rejuvenate, in_axes=(0,) * 8 + (None,) * 7)(
             keys, *idx, s, h, ev, t, hyper, V, pats, settings.lag, settings.sweeps)
     keys = jax.random.split(jax.random.fold_in(key, HYPER), R)
     h = jax.vmap(_draw_values, in_axes=(0, 0, 0) + (None,) * 4)(
@@ -454,14 +496,15 @@ _TERM_OF_VALUE = (_words_term, _positions_term, _background_term)
 def log_joint(s: Stats, hyper: Hyper, V: int, centre):
     """log p(x, tokens, C, i, g, s | h) of the events a particle has heard, Θ integrated out:
     the Dirichlet–multinomials of the concepts, spots, templates, concept and background words
-    (tokens in order), syllable features and switches, and the positions' NIW evidence."""
+    (tokens in order), syllable features and switches, the positions' NIW evidence, and the
+    log weights of the poses the events are at."""
     L, K, G = hyper.L, hyper.K, hyper.G
     a, b = hyper.lambda_a, hyper.lambda_b
     return (_dm(s.n_l, hyper.gamma / L) + jnp.sum(_dm(s.n_kl, hyper.alpha / K, axis=0))
             + _dm(s.u_g, hyper.eta / G)
             + gammaln(a + b) - gammaln(a) - gammaln(b) + gammaln(a + s.S[0]) + gammaln(b + s.S[1])
             - gammaln(a + b + s.S.sum())
-            + sum(term(s, hyper, V, centre) for term in _TERM_OF_VALUE))
+            + sum(term(s, hyper, V, centre) for term in _TERM_OF_VALUE) + s.lq)
 
 
 @partial(jax.jit, static_argnames=("hyper",))
@@ -512,6 +555,7 @@ class OnlineResult(NamedTuple):
     seconds: list
     resampled: list
     O: np.ndarray        # [N, V] the words heard (V: all the words known at the end)
+    m: np.ndarray        # [N] the pose of each event's cloud the selected particle chose
 
 
 def widened(p: Particles, ev: Events, V: int, T: int) -> tuple[Particles, Events]:
@@ -527,13 +571,14 @@ def widened(p: Particles, ev: Events, V: int, T: int) -> tuple[Particles, Events
 
 def learn_online(key, x, words, hyper: Hyper = ONLINE_HYPER,
                  settings: OnlineSettings = OnlineSettings(), on_step=None,
-                 syllables=None) -> OnlineResult:
+                 syllables=None, clouds=None) -> OnlineResult:
     """The events (positions x [N, D] in teaching order) through the filter. ``words``: their
     whole word counts O [N, V], or a stream ``words(t)`` → event t's counts over the words
     known by then (their number V_t may grow; an online segmenter's ``hear``). Widening the
     tables for a stream's new words or longer utterances recompiles the step (doubling: a few
     times in a run). ``syllables``: each event's syllable features (its utterance's best path,
-    syllable ids; event t's read at step t), or None. ``on_step(t, C_{1:t})`` is called after
+    syllable ids; event t's read at step t), or None. ``clouds``: each event's poses and their
+    weights instead of the point x_t (:func:`poses`). ``on_step(t, C_{1:t})`` is called after
     each step. Event t draws from
     ``fold_in(key, t)``, the particles' start (their hyper-parameters) from ``fold_in(key, N)``."""
     x = np.asarray(x, np.float32)
@@ -543,8 +588,9 @@ def learn_online(key, x, words, hyper: Hyper = ONLINE_HYPER,
     else:
         O = np.asarray(words)
         hear, width, T = (lambda t: O[t]), O.shape[1], events(x, O).tokens.shape[1]
-    ev = Events(jnp.asarray(x - x[0]), jnp.zeros((N, T), jnp.int32),
-                jnp.zeros((N, T), jnp.float32), jnp.asarray(x[0]), *syllable_rows(syllables, N))
+    xs, log_q, centre = poses(x, clouds)
+    ev = Events(jnp.asarray(xs), jnp.asarray(log_q), jnp.zeros((N, T), jnp.int32),
+                jnp.zeros((N, T), jnp.float32), jnp.asarray(centre), *syllable_rows(syllables, N))
     p = empty_particles(jax.random.fold_in(key, N), settings.particles, ev, width, hyper,
                         settings.grids)
     C_steps, seconds, resampled, rows = [], [], [], []
@@ -571,4 +617,4 @@ def learn_online(key, x, words, hyper: Hyper = ONLINE_HYPER,
             on_step(t, C)
     O = np.stack([np.pad(c, (0, V - c.shape[0])) for c in rows]).astype(np.float32)
     return OnlineResult(p, best, C_steps[-1], np.asarray(p.i[best]), C_steps, seconds,
-                        resampled, O)
+                        resampled, O, np.asarray(p.m[best]))

@@ -10,7 +10,7 @@ import numpy as np
 
 from spcoa_jax.concepts.fit import concepts_used
 from spcoa_jax.concepts.hyper import Hyper
-from spcoa_jax.concepts.online import OnlineSettings, learn_online, posterior_log_W
+from spcoa_jax.concepts.online import OnlineSettings, learn_online, poses, posterior_log_W
 from spcoa_jax.errors import SpcoaError
 from spcoa_jax.experiments.learning import names_from
 from spcoa_jax.experiments.teaching import Teaching, ari_against
@@ -43,14 +43,42 @@ def _heard(key, teaching: Teaching, speech: str, lattices, settings: OnlineSetti
     return seg.hear, seg.vocab, seg, features
 
 
+def read_clouds(path, x) -> tuple[np.ndarray, np.ndarray | None]:
+    """(points [N, M, D], weights [N, M] or None) from an .npz of ``points`` (each teaching
+    event's M poses, metres) and optionally ``weights``: the localizer's particles at the
+    teaching times. Refused unless one cloud per teaching position and each cloud's weighted
+    mean lies within the positions' extent of them (points in another unit fail that)."""
+    try:
+        with np.load(path) as f:
+            points, weights = f["points"], (f["weights"] if "weights" in f else None)
+    except (OSError, ValueError, KeyError) as err:
+        raise SpcoaError(f"expected an .npz with 'points' [N, M, D] and optional 'weights' "
+                         f"[N, M] ({err})", path=path) from err
+    x = np.asarray(x, np.float64)
+    try:
+        _, log_q, _ = poses(x, (points, weights))
+    except SpcoaError as err:
+        raise SpcoaError(str(err), path=path, key="points") from err
+    mean = np.einsum("nm,nmd->nd", np.exp(log_q), points)
+    reach = np.ptp(x, axis=0).max() + 1.0
+    if np.any(np.linalg.norm(mean - x, axis=1) > reach):
+        t = int(np.argmax(np.linalg.norm(mean - x, axis=1)))
+        raise SpcoaError(f"cloud {t}'s mean {mean[t].round(2).tolist()} lies more than the "
+                         f"positions' extent ({reach:.1f} m) from its teaching position "
+                         f"{x[t].round(2).tolist()}: expected the poses in metres, in the "
+                         "positions' frame", path=path, key="points")
+    return points, weights
+
+
 def online_seeds(teaching_of: Callable[[int], Teaching], seeds: int, hyper: Hyper,
                  settings: OnlineSettings, *, seed_offset: int = 0,
                  speech: str = TRANSCRIPTS, lattices=None,
-                 syllable_features: bool = True) -> tuple[dict, dict]:
+                 syllable_features: bool = True, clouds=None) -> tuple[dict, dict]:
     """Seed s = seed_offset .. seed_offset + seeds − 1 learned online from ``teaching_of(s)``
     (key(s): a seed's numbers depend on s alone), its words ``speech`` hears (of ``lattices``,
     the utterances' real recognition, where given; else the simulated recognizer's; with
-    ``syllable_features``, lattice words come with their best path's syllables). Returns
+    ``syllable_features``, lattice words come with their best path's syllables; with
+    ``clouds``, each event's poses instead of its position: :func:`read_clouds`). Returns
     the per-seed scores (``ARI_C``, ``ARI_i`` where the teaching has labels,
     ``PAR_sentence`` of segmented words, ``concepts_used``, ``seconds``) and, for the first
     seed, ``per_step`` (lists a step: ``seconds``, ``concepts``, ``ARI_C`` with labels) and
@@ -67,7 +95,8 @@ def online_seeds(teaching_of: Callable[[int], Teaching], seeds: int, hyper: Hype
         k_words, key = jax.random.split(jax.random.key(seed))
         words, vocab, seg, features = _heard(k_words, teaching, speech, lattices, settings,
                                              syllable_features)
-        r = learn_online(key, teaching.x, words, hyper, settings, syllables=features)
+        r = learn_online(key, teaching.x, words, hyper, settings, syllables=features,
+                         clouds=clouds)
         if teaching.labels is not None:
             scores["ARI_C"].append(ari_against(r.C, teaching.labels, hyper.L))
             scores["ARI_i"].append(ari_against(r.i, teaching.spots, hyper.K))
