@@ -3,6 +3,7 @@ reader (or a resumed run) never sees a half-written file."""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import tempfile
@@ -22,7 +23,10 @@ def write_atomic(path, data: bytes) -> None:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        os.unlink(tmp)
+        # an interrupt can land just after the rename: the file is whole and tmp is gone, and
+        # the interrupt, not a missing tmp, is what the caller must see
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
         raise
 
 
