@@ -20,5 +20,5 @@ class SpcoaError(ValueError):
             where.append(f"line {line}")
         if key is not None:
             where.append(f"key '{key}'")
-        self.path, self.line, self.key = path, line, key
+        self.path, self.line, self.key, self.message = path, line, key, message
         super().__init__(f"{': '.join(where)}: {message}" if where else message)

@@ -169,6 +169,11 @@ def token_row(counts, t: int, T: int | None = None):
     return tokens, mask
 
 
+def max_tokens(O) -> int:
+    """The most tokens an utterance of word counts O [N, V] has (each checked: token_row)."""
+    return max(len(token_row(o, t)[0]) for t, o in enumerate(np.asarray(O)))
+
+
 def syllable_rows(syllables, N: int):
     """Each event's syllable features (``syllables``: N sequences of syllable ids, or None) as
     ids and mask [N, F]."""
@@ -211,7 +216,7 @@ def events(x, O, syllables=None, clouds=None) -> Events:
     (integer counts: one token each) and optional syllable features (N sequences of syllable
     ids: each utterance's best path)."""
     O = np.asarray(O)
-    T = max(len(token_row(o, t)[0]) for t, o in enumerate(O))
+    T = max_tokens(O)
     tokens, mask = map(np.stack, zip(*(token_row(o, t, T) for t, o in enumerate(O))))
     xs, log_q, centre = poses(x, clouds)
     return Events(jnp.asarray(xs), jnp.asarray(log_q), jnp.asarray(tokens), jnp.asarray(mask),
@@ -556,6 +561,7 @@ class OnlineResult(NamedTuple):
     resampled: list
     O: np.ndarray        # [N, V] the words heard (V: all the words known at the end)
     m: np.ndarray        # [N] the pose of each event's cloud the selected particle chose
+    centre: np.ndarray   # [D] the frame of the particles' position sums (particle_theta's)
 
 
 def widened(p: Particles, ev: Events, V: int, T: int) -> tuple[Particles, Events]:
@@ -587,7 +593,7 @@ def learn_online(key, x, words, hyper: Hyper = ONLINE_HYPER,
         hear, width, T = words, STREAM_WIDTH, STREAM_TOKENS
     else:
         O = np.asarray(words)
-        hear, width, T = (lambda t: O[t]), O.shape[1], events(x, O).tokens.shape[1]
+        hear, width, T = (lambda t: O[t]), O.shape[1], max_tokens(O)
     xs, log_q, centre = poses(x, clouds)
     ev = Events(jnp.asarray(xs), jnp.asarray(log_q), jnp.zeros((N, T), jnp.int32),
                 jnp.zeros((N, T), jnp.float32), jnp.asarray(centre), *syllable_rows(syllables, N))
@@ -617,4 +623,4 @@ def learn_online(key, x, words, hyper: Hyper = ONLINE_HYPER,
             on_step(t, C)
     O = np.stack([np.pad(c, (0, V - c.shape[0])) for c in rows]).astype(np.float32)
     return OnlineResult(p, best, C_steps[-1], np.asarray(p.i[best]), C_steps, seconds,
-                        resampled, O, np.asarray(p.m[best]))
+                        resampled, O, np.asarray(p.m[best]), np.asarray(centre))

@@ -39,9 +39,9 @@ class Heard(NamedTuple):
 
 def hear(config, key, inp, methods) -> dict[str, Heard]:
     """Recognize the trial's sentences once (or take the dataset's real lattices), segment them
-    per method (shared by SpCoA and DPM; with ``learning.online`` one utterance at a time), and recognize the test utterances of a trial that is
-    localized, read with each method's learned words (a dataset records no test utterances:
-    the simulated recognizer hears them)."""
+    per method (shared by SpCoA and DPM; with ``learning.online`` one utterance at a time), and
+    recognize the test utterances of a trial that is localized, read with each method's learned
+    words (a dataset records no test utterances: the simulated recognizer hears them)."""
     ch = channel(config.speech.noise)
     spoken = [[s for w in ws for s in w] for ws in inp.reference]
     lattices = (inp.lattices if inp.lattices is not None else

@@ -58,7 +58,7 @@ def read_clouds(path, x) -> tuple[np.ndarray, np.ndarray | None]:
     try:
         _, log_q, _ = poses(x, (points, weights))
     except SpcoaError as err:
-        raise SpcoaError(str(err), path=path, key="points") from err
+        raise SpcoaError(err.message, path=path, key="points") from err
     mean = np.einsum("nm,nmd->nd", np.exp(log_q), points)
     reach = np.ptp(x, axis=0).max() + 1.0
     if np.any(np.linalg.norm(mean - x, axis=1) > reach):

@@ -277,9 +277,8 @@ def learned_online(config: Config, key, x, heard: Heard, hyper: Hyper) -> tuple[
     r = learn_online(key, x, lambda t: words[t, :known[t]], hyper, settings,
                      syllables=syllables)
     best = jax.tree.map(lambda a: a[r.best], r.particles.stats)
-    centre = np.asarray(x, np.float32)[0]  # the frame of the particles' position sums
     theta = particle_theta(jax.random.fold_in(key, len(x)), best, r.particles.h[r.best],
-                           hyper, heard.n_words, centre, ids)
+                           hyper, heard.n_words, r.centre, ids)
     return theta, r.C, r.i
 
 
